@@ -1,0 +1,193 @@
+"""Scene -> initial particles (numpy), on one global lattice x = lo + (i + 1/2) dp.
+
+Fluid regions are filled on the lattice; boundary particles are the lattice points inside
+a solid within ``boundary_layers * dp`` of its surface (so a wall on a lattice face has its
+first layer dp/2 inside and the fluid's first layer dp/2 outside). Densities start
+hydrostatic (p = rho0 |g| depth, inverted through the Tait equation) so a column starts at
+rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SceneError
+from .solids import Solid, box_sdf, load_mesh, mesh_sdf, solid_from_config
+
+FLUID, BOUNDARY = 0, 1
+
+
+@dataclass
+class Particles:
+    """Initial particle data. x [m] (N,3), v [m/s] (N,3), rho [kg/m^3] (N,), kind (N,) 0/1,
+    v_wall [m/s] (N,3), region (N,) fluid region index or -1-solid index for boundaries,
+    wall_nd (N,4): unit surface normal into the fluid and depth below the surface [m] of
+    boundary particles (zeros for fluid)."""
+
+    x: np.ndarray
+    v: np.ndarray
+    rho: np.ndarray
+    kind: np.ndarray
+    v_wall: np.ndarray
+    region: np.ndarray
+    wall_nd: np.ndarray
+    n_fluid: int
+    c0: float
+    B: float
+    fluid_height: float
+
+    @property
+    def n(self) -> int:
+        return len(self.x)
+
+
+def lattice(lo, hi, dp, margin_lo, margin_hi) -> np.ndarray:
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    axes = []
+    for k in range(3):
+        i0 = -int(math.ceil(margin_lo[k] / dp - 1e-9))
+        i1 = int(math.ceil((hi[k] - lo[k] + margin_hi[k]) / dp - 1e-9))
+        axes.append(lo[k] + (np.arange(i0, i1) + 0.5) * dp)
+    g = np.meshgrid(*axes, indexing="ij")
+    return np.stack([a.ravel() for a in g], axis=1)
+
+
+def _elevation_basis(gravity):
+    g = np.asarray(gravity, float)
+    gn = np.linalg.norm(g)
+    if gn == 0:
+        return None, 0.0
+    return -g / gn, gn
+
+
+def build_particles(scene) -> Particles:
+    s = scene.solver
+    dp = s.dp
+    d = scene.domain
+    lo, hi = np.asarray(d.lo, float), np.asarray(d.hi, float)
+    periodic = np.array([a in d.periodic for a in "xyz"])
+    layers = s.boundary_layers
+    margin = np.where(periodic, 0.0, layers * dp)
+    pts = lattice(lo, hi, dp, margin, margin)
+    # periodic axes: the lattice must not duplicate the face hi == lo + L
+    inside_periodic = np.all(~periodic | ((pts >= lo) & (pts < hi)), axis=1)
+    pts = pts[inside_periodic]
+
+    solids: list[Solid] = [solid_from_config(b, f"boundary[{k}]", dp, layers) for k, b in enumerate(scene.boundary)]
+    if solids:
+        dists = np.stack([sd.sdf(pts) for sd in solids], axis=1)
+        dmin = dists.min(axis=1)
+        which = dists.argmin(axis=1)
+    else:
+        dmin = np.full(len(pts), np.inf)
+        which = np.zeros(len(pts), int)
+
+    in_domain = np.all((pts >= lo) & (pts <= hi), axis=1)
+    fluid_mask = np.zeros(len(pts), bool)
+    region = np.full(len(pts), -1, int)
+    fvel = np.zeros((len(pts), 3))
+    for k, f in enumerate(scene.fluid):
+        if f.type == "box":
+            m = np.all((pts > np.asarray(f.lo)) & (pts < np.asarray(f.hi)), axis=1)
+        else:
+            v, fc = load_mesh(f.file, f.scale, f.translate, f"fluid[{k}].file")
+            m = mesh_sdf(v, fc, pts) < 0.0
+        m &= in_domain & (dmin >= 0.5 * dp * (1 - 1e-6)) & ~fluid_mask
+        if not m.any():
+            raise SceneError(f"fluid[{k}]: the region holds no particle at dp = {dp} m (outside the domain, inside a "
+                             f"solid, or smaller than dp)")
+        fluid_mask |= m
+        region[m] = k
+        fvel[m] = f.velocity
+    bnd_mask = (dmin < 0.0) & (dmin >= -layers * dp * (1 + 1e-6))
+
+    xf = pts[fluid_mask]
+    xb = pts[bnd_mask]
+    nf = len(xf)
+    rho0 = scene.material.density
+    gamma = scene.material.gamma
+    up, gmag = _elevation_basis(scene.gravity)
+    elev_f = xf @ up if up is not None else np.zeros(nf)
+    height = float(elev_f.max() - elev_f.min() + dp) if nf else 0.0
+    vmax0 = float(np.linalg.norm(fvel[fluid_mask], axis=1).max()) if nf else 0.0
+    c0 = s.c0 if s.c0 > 0 else 10.0 * max(math.sqrt(2 * gmag * height), s.v_expected, vmax0)
+    if c0 <= 0:
+        raise SceneError("solver.c0: cannot derive a sound speed (no gravity, no initial velocity): set solver.c0 or "
+                         "solver.v_expected (m/s)")
+    B = c0 * c0 * rho0 / gamma
+
+    rho_f = np.full(nf, rho0)
+    reg_f = region[fluid_mask]
+    if up is not None:
+        for k, f in enumerate(scene.fluid):
+            if not f.hydrostatic:
+                continue
+            m = reg_f == k
+            top = elev_f[m].max() + 0.5 * dp
+            p = rho0 * gmag * (top - elev_f[m])
+            rho_f[m] = rho0 * (p / B + 1.0) ** (1.0 / gamma)
+    rho_b = np.full(len(xb), rho0)
+    if up is not None and nf and len(xb) and s.boundary_model == "dynamic":
+        rho_b = _hydrostatic_boundary(xf, elev_f, xb, up, dp, rho0, gmag, B, gamma, scene)
+
+    x = np.concatenate([xf, xb]).astype(np.float64)
+    v = np.concatenate([fvel[fluid_mask], np.zeros((len(xb), 3))])
+    vw = np.zeros((len(x), 3))
+    if solids:
+        wb = which[bnd_mask]
+        vw[nf:] = np.stack([solids[k].velocity for k in wb]) if len(wb) else np.zeros((0, 3))
+        v[nf:] = vw[nf:]
+    kind = np.concatenate([np.zeros(nf, np.int32), np.ones(len(xb), np.int32)])
+    wall_nd = np.zeros((len(x), 4))
+    if len(xb):
+        eps = 0.1 * dp
+        grad = np.zeros((len(xb), 3))
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = eps
+            grad[:, k] = (_union_sdf(solids, xb + e) - _union_sdf(solids, xb - e)) / (2 * eps)
+        nrm = np.linalg.norm(grad, axis=1, keepdims=True)
+        wall_nd[nf:, :3] = grad / np.maximum(nrm, 1e-12)
+        wall_nd[nf:, 3] = -dmin[bnd_mask]
+    reg = np.concatenate([reg_f, -1 - which[bnd_mask]])
+    return Particles(x=x, v=v, rho=np.concatenate([rho_f, rho_b]), kind=kind, v_wall=vw, region=reg,
+                     wall_nd=wall_nd, n_fluid=nf,
+                     c0=c0, B=B, fluid_height=height)
+
+
+def _union_sdf(solids, pts):
+    return np.min(np.stack([sd.sdf(pts) for sd in solids], axis=1), axis=1)
+
+
+def _hydrostatic_boundary(xf, elev_f, xb, up, dp, rho0, gmag, B, gamma, scene):
+    """Dynamic boundary particles under fluid start at the pressure of the fluid column above
+    them (column bins of width 2h in the plane normal to gravity); others at rho0."""
+    a = np.cross(up, [1.0, 0, 0])
+    if np.linalg.norm(a) < 1e-6:
+        a = np.cross(up, [0, 1.0, 0])
+    a /= np.linalg.norm(a)
+    b = np.cross(up, a)
+    w = 2 * scene.solver.h_factor * dp
+    kf = np.stack([np.floor(xf @ a / w), np.floor(xf @ b / w)], 1).astype(np.int64)
+    kb = np.stack([np.floor(xb @ a / w), np.floor(xb @ b / w)], 1).astype(np.int64)
+    keys_f = kf[:, 0] * 1_000_003 + kf[:, 1]
+    keys_b = kb[:, 0] * 1_000_003 + kb[:, 1]
+    order = np.argsort(keys_f)
+    ks = keys_f[order]
+    uniq, start = np.unique(ks, return_index=True)
+    top = np.maximum.reduceat(elev_f[order], start) + 0.5 * dp
+    bottom = np.minimum.reduceat(elev_f[order], start)
+    idx = np.searchsorted(uniq, keys_b)
+    idx = np.clip(idx, 0, len(uniq) - 1)
+    found = uniq[idx] == keys_b
+    eb = xb @ up
+    under = found & (eb < bottom[idx] + dp)
+    p = np.where(under, rho0 * gmag * np.maximum(top[idx] - eb, 0.0), 0.0)
+    return rho0 * (p / B + 1.0) ** (1.0 / gamma)
+
+
+__all__ = ["Particles", "build_particles", "box_sdf", "FLUID", "BOUNDARY"]

@@ -1,0 +1,292 @@
+"""Load a TOML scene, apply ``--set`` overrides, validate it against the schema.
+
+All mistakes found are collected and raised together as one :class:`SceneError` whose
+message names each key path and what was expected. Nothing is written before a scene
+validates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any
+
+from ..errors import SceneError
+from . import schema as S
+
+GEOMETRY_DIR = Path(__file__).resolve().parents[2] / "geometry"
+
+_TYPE_WORDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
+
+
+def _describe(value: Any) -> str:
+    return f"{type(value).__name__} {value!r}"
+
+
+def _hints(cls) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _check_scalar(tp, value, path, meta, errors):
+    unit = f" ({meta.get('unit')})" if meta.get("unit") else ""
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            errors.append(f"{path}: expected {_TYPE_WORDS[tp]}{unit}, got {_describe(value)}")
+            return None
+        value = float(value)
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            errors.append(f"{path}: expected {_TYPE_WORDS[tp]}, got {_describe(value)}")
+            return None
+    elif tp is bool:
+        if not isinstance(value, bool):
+            errors.append(f"{path}: expected {_TYPE_WORDS[tp]}, got {_describe(value)}")
+            return None
+    elif tp is str:
+        if not isinstance(value, str):
+            errors.append(f"{path}: expected {_TYPE_WORDS[tp]}, got {_describe(value)}")
+            return None
+    choices = meta.get("choices")
+    if choices and value not in choices:
+        errors.append(f"{path}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
+        return None
+    if tp in (int, float):
+        if meta.get("gt") is not None and not value > meta["gt"]:
+            errors.append(f"{path}: expected a value > {meta['gt']}{unit}, got {value!r}")
+        if meta.get("ge") is not None and not value >= meta["ge"]:
+            errors.append(f"{path}: expected a value >= {meta['ge']}{unit}, got {value!r}")
+        if meta.get("le") is not None and not value <= meta["le"]:
+            errors.append(f"{path}: expected a value <= {meta['le']}{unit}, got {value!r}")
+    return value
+
+
+def _build(cls, data: Any, path: str, errors: list[str]):
+    """Validate ``data`` (a dict from TOML) against dataclass ``cls``; return an instance or None."""
+    if not isinstance(data, dict):
+        errors.append(f"{path or 'scene'}: expected a table, got {_describe(data)}")
+        return None
+    hints = _hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
+    for key in data:
+        if key not in fields:
+            where = f"{path}.{key}" if path else key
+            errors.append(f"{where}: unknown key (known keys here: {', '.join(sorted(fields))})")
+    kwargs = {}
+    for name, f in fields.items():
+        where = f"{path}.{name}" if path else name
+        tp = hints[name]
+        if name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                errors.append(f"{where}: missing required key ({f.metadata.get('doc', '')})")
+            continue
+        value = data[name]
+        origin = typing.get_origin(tp)
+        if dataclasses.is_dataclass(tp):
+            built = _build(tp, value, where, errors)
+            if built is not None:
+                kwargs[name] = built
+        elif origin is list:
+            (item,) = typing.get_args(tp)
+            if not isinstance(value, list):
+                errors.append(f"{where}: expected a list, got {_describe(value)}")
+                continue
+            if dataclasses.is_dataclass(item):
+                items = [_build(item, v, f"{where}[{k}]", errors) for k, v in enumerate(value)]
+            else:
+                length = f.metadata.get("length")
+                optional_empty = len(value) == 0 and f.default_factory is not dataclasses.MISSING
+                if length is not None and len(value) != length and not optional_empty:
+                    errors.append(f"{where}: expected a list of {length} {_TYPE_WORDS[item].split(' ', 1)[1]}s, "
+                                  f"got {len(value)} element(s)")
+                    continue
+                items = [_check_scalar(item, v, f"{where}[{k}]", f.metadata, errors) for k, v in enumerate(value)]
+            if all(i is not None for i in items):
+                kwargs[name] = items
+        else:
+            v = _check_scalar(tp, value, where, f.metadata, errors)
+            if v is not None:
+                kwargs[name] = v
+    try:
+        return cls(**kwargs)
+    except TypeError:
+        return None  # missing keys already reported
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``solver.dp=0.01`` -> (["solver", "dp"], 0.01). Values are TOML literals; bare words are strings."""
+    if "=" not in text:
+        raise SceneError(f"--set {text!r}: expected KEY=VALUE, e.g. solver.dp=0.01")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise SceneError(f"--set {text!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def apply_overrides(raw: dict, overrides: list[str]) -> None:
+    for text in overrides:
+        keys, value = parse_override(text)
+        node: Any = raw
+        for k in keys[:-1]:
+            if isinstance(node, list):
+                try:
+                    node = node[int(k)]
+                except (ValueError, IndexError):
+                    raise SceneError(f"--set {text!r}: {k!r} is not an index of that list (0..{len(node) - 1})")
+            else:
+                node = node.setdefault(k, {})
+                if not isinstance(node, (dict, list)):
+                    raise SceneError(f"--set {text!r}: {k!r} is not a table")
+        if isinstance(node, list):
+            try:
+                node[int(keys[-1])] = value
+            except (ValueError, IndexError):
+                raise SceneError(f"--set {text!r}: {keys[-1]!r} is not an index of that list")
+        else:
+            node[keys[-1]] = value
+
+
+def resolve_file(name: str, scene_dir: Path) -> Path | None:
+    for base in (scene_dir, GEOMETRY_DIR, Path.cwd()):
+        p = (base / name).resolve()
+        if p.is_file():
+            return p
+    return None
+
+
+def _semantic_checks(scene: S.Scene, scene_dir: Path, errors: list[str]) -> None:
+    d, s = scene.domain, scene.solver
+    for k in range(3):
+        if not d.hi[k] > d.lo[k]:
+            errors.append(f"domain.hi[{k}]: expected > domain.lo[{k}] = {d.lo[k]}, got {d.hi[k]}")
+    for ax in d.periodic:
+        if ax not in ("x", "y", "z"):
+            errors.append(f"domain.periodic: expected axes among 'x', 'y', 'z', got {ax!r}")
+            continue
+        k = "xyz".index(ax)
+        n = (d.hi[k] - d.lo[k]) / s.dp
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            errors.append(f"domain.periodic: axis {ax} length {d.hi[k] - d.lo[k]} m is not a multiple of "
+                          f"solver.dp = {s.dp} m ({n:.4f} spacings)")
+        elif round(n) * s.dp < 4 * s.h_factor * s.dp:
+            errors.append(f"domain.periodic: axis {ax} must span at least twice the kernel support (4h = "
+                          f"{4 * s.h_factor * s.dp:.4g} m), got {d.hi[k] - d.lo[k]} m")
+    mv = scene.material.viscosity
+    if mv.law == "constant" and (mv.nu > 0) == (mv.mu > 0):
+        errors.append("material.viscosity: give exactly one of nu (m^2/s) or mu (Pa s), > 0")
+    if s.boundary_layers * s.dp < 2 * s.h_factor * s.dp * 0.99:
+        errors.append(f"solver.boundary_layers: {s.boundary_layers} layers ({s.boundary_layers * s.dp:.4g} m) do not "
+                      f"cover the kernel support 2h = {2 * s.h_factor * s.dp:.4g} m; use at least "
+                      f"{int(-(-2 * s.h_factor // 1))}")
+    if not scene.fluid:
+        errors.append("fluid: expected at least one [[fluid]] region")
+    for k, f in enumerate(scene.fluid):
+        _region_checks(f, f"fluid[{k}]", scene_dir, errors)
+    for k, b in enumerate(scene.boundary):
+        _region_checks(b, f"boundary[{k}]", scene_dir, errors)
+        for face in b.open_faces:
+            if face not in ("-x", "+x", "-y", "+y", "-z", "+z"):
+                errors.append(f"boundary[{k}].open_faces: expected faces among -x,+x,-y,+y,-z,+z, got {face!r}")
+        if b.type == "plane" and sum(c * c for c in b.normal) == 0:
+            errors.append(f"boundary[{k}].normal: expected a non-zero vector")
+    known = set(_effect_names())
+    for e in scene.effects_disable:
+        if e not in known:
+            errors.append(f"effects_disable: unknown effect {e!r} (known: {', '.join(sorted(known))})")
+
+
+def _effect_names():
+    from ..effects import EFFECTS
+    return [e.name for e in EFFECTS if e.optional]
+
+
+def _region_checks(r, where: str, scene_dir: Path, errors: list[str]) -> None:
+    if r.type in ("box", "tank"):
+        if len(r.lo) != 3 or len(r.hi) != 3:
+            errors.append(f"{where}: type {r.type!r} needs lo and hi (3 numbers each, m)")
+        elif any(not r.hi[k] > r.lo[k] for k in range(3)):
+            errors.append(f"{where}.hi: expected every component > lo {r.lo}, got {r.hi}")
+    if r.type == "mesh":
+        if not r.file:
+            errors.append(f"{where}.file: type 'mesh' needs a mesh file (STL/OBJ/PLY)")
+        else:
+            p = resolve_file(r.file, scene_dir)
+            if p is None:
+                errors.append(f"{where}.file: mesh file {r.file!r} not found (looked in {scene_dir}, {GEOMETRY_DIR}, "
+                              f"and the working directory)")
+            elif p.suffix.lower() not in (".stl", ".obj", ".ply", ".off", ".glb"):
+                errors.append(f"{where}.file: expected an STL/OBJ/PLY mesh, got {p.name!r}")
+            else:
+                r.file = str(p)
+
+
+def load_scene(path: str | Path, overrides: list[str] | None = None) -> S.Scene:
+    """Read, override, validate. Raises :class:`SceneError` listing every problem found."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: scene file not found")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}")
+    except UnicodeDecodeError:
+        raise SceneError(f"{path}: not a text (TOML) file")
+    return scene_from_dict(raw, overrides or [], source=str(path), scene_dir=path.resolve().parent)
+
+
+def scene_from_dict(raw: dict, overrides: list[str] | None = None, source: str = "<dict>",
+                    scene_dir: Path | None = None) -> S.Scene:
+    apply_overrides(raw, overrides or [])
+    errors: list[str] = []
+    scene = _build(S.Scene, raw, "", errors)
+    if scene is not None and not errors:
+        _semantic_checks(scene, scene_dir or Path.cwd(), errors)
+    if errors:
+        raise SceneError(f"{source}: invalid scene:\n  " + "\n  ".join(errors))
+    scene.source = source
+    return scene
+
+
+def scene_to_dict(scene) -> dict:
+    """The resolved scene (defaults filled in) as plain data, for saving beside the output."""
+    out = dataclasses.asdict(scene)
+    out.pop("source", None)
+    return out
+
+
+def schema_rows(cls=S.Scene, prefix: str = ""):
+    """(key, type, unit, default, doc) for every key, for the docs."""
+    hints = _hints(cls)
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("internal"):
+            continue
+        tp = hints[f.name]
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(tp):
+            yield from schema_rows(tp, key + ".")
+            continue
+        args = typing.get_args(tp)
+        if typing.get_origin(tp) is list and args and dataclasses.is_dataclass(args[0]):
+            yield (f"[[{key}]]", "table list", "", "required" if f.default_factory is dataclasses.MISSING else "[]",
+                   f.metadata.get("doc", ""))
+            yield from schema_rows(args[0], key + "[].")
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = repr(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            default = repr(f.default_factory())
+        else:
+            default = "required"
+        tname = getattr(tp, "__name__", str(tp)).replace("typing.", "")
+        if typing.get_origin(tp) is list:
+            tname = f"list[{args[0].__name__}]"
+        doc = f.metadata.get("doc", "")
+        if f.metadata.get("choices"):
+            doc += " (one of: " + ", ".join(f.metadata["choices"]) + ")"
+        yield (key, tname, f.metadata.get("unit", ""), default, doc)

@@ -1,0 +1,153 @@
+"""GPUSPH's second-order predictor-corrector, explicit and semi-implicit (Zago et al. 2018).
+
+Both solvers share one contract, ``step(state)``: advance ``state`` by one adaptive time
+step, launching kernels only (no allocation, no host read), so that a step can be captured
+in a CUDA graph. The time step lives on the device (``state.dt``), chosen from the rates at
+instant n.
+
+Explicit (source, "The Explicit integration scheme"):
+  1) a^n;  2) x* = x^n + u^n dt/2, u* = u^n + a^n dt/2;  3) a^(n*);
+  4) x^(n+1) = x^n + (u^n + a^(n*) dt/2) dt, u^(n+1) = u^n + a^(n*) dt.
+Semi-implicit (source, "The Semi-implicit integration scheme"):
+  1) inviscid a_bar^n;  2) x* = x^n + u^n dt/2, (I - dt/2 V) u* = u^n + a_bar^n dt/2;
+  3) a_bar^(n*);  4) (I - dt V*) u^(n+1) = u^n + a_bar^(n*) dt, x^(n+1) = x^n + (u^n + u^(n+1)) dt/2.
+V is evaluated with the positions, densities and viscosities of the stage it is solved at
+(n for the predictor, n* for the corrector); viscosity itself is lagged to the start of the
+stage. Wall velocities seen by the operator are those of that stage (for dummy particles
+their extrapolated no-slip velocity is taken from the stage's fluid velocity, i.e. lagged).
+Densities follow the continuity equation with the same predictor-corrector in both.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..sph import fluid as F
+from .linear import ViscousSolver
+
+
+class _Base:
+    name = "base"
+
+    def __init__(self, model, state):
+        self.model = model
+        self.state = state
+        s = model.scene.solver
+        self.cfl = s.cfl
+        self.grid = wp.HashGrid(128, 128, 128, device=model.device)
+        # hash cell width 2h: 1.6x faster than h on an H100 (shared/notes/gpu-floor.md), and
+        # faster on the CPU too (measured 14 vs 19 ms for a rates pass of a 1.3k-particle channel)
+        self.cell = model.support
+        self.dummy = model.dynamic_boundary == 0
+        self.noslip = {"none": F.NOSLIP_NONE, "adami2012": F.NOSLIP_ADAMI, "morris1997": F.NOSLIP_MORRIS}[s.noslip]
+        self.boundary_pass = self.dummy or s.noslip != "none"
+        self.use_thermal = 0
+
+    def _rates(self, x, v, rho, p, include_viscosity: int, want_dt: int):
+        m, st = self.model, self.state
+        self.grid.build(x, self.cell)
+        if self.boundary_pass:
+            wp.launch(F.boundary_state, dim=m.n, device=m.device,
+                      inputs=[self.grid.id, m.params, x, v, rho, p, m.kind, st.active, m.v_wall, m.wall_nd,
+                              1 if self.dummy else 0, self.noslip])
+        wp.launch(F.fluid_rates, dim=m.n, device=m.device,
+                  inputs=[self.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, st.mu, m.v_wall,
+                          include_viscosity, m.dynamic_boundary, want_dt],
+                  outputs=[st.a, st.drho, st.dt_terms])
+
+    def _choose_dt(self, use_viscous: int):
+        m, st, c = self.model, self.state, self.cfl
+        s = m.scene.solver
+        wp.launch(F.compute_dt, dim=1, device=m.device,
+                  inputs=[st.dt_terms, c.C1, c.C2, c.C3, c.C4, use_viscous, self.use_thermal, s.dt_max, s.dt_min],
+                  outputs=[st.dt, st.t, st.step, st.dt_log, st.health])
+
+    def _begin(self):
+        st = self.state
+        wp.launch(F.reset_dt_terms, dim=4, device=self.model.device, inputs=[st.dt_terms])
+
+    def _end(self):
+        m, st = self.model, self.state
+        wp.launch(F.wrap_and_check, dim=m.n, device=m.device,
+                  inputs=[m.params, st.x, st.v, st.rho, m.kind, st.active, m.v_limit], outputs=[st.health, st.vmax])
+
+    def predicted_dt(self, viscous: bool) -> float:
+        """The dt the last step's rates allow with (explicit) or without the viscous limit (host read)."""
+        log = self.state.dt_log.numpy()
+        s = self.model.scene.solver
+        d = min(log[1], log[2], s.dt_max)
+        if viscous:
+            d = min(d, log[3])
+        return float(d)
+
+
+class ExplicitSolver(_Base):
+    name = "explicit"
+
+    def __init__(self, model, state):
+        super().__init__(model, state)
+        self.viscous = 1 if model.plan.has("viscosity.morris1997") else 0
+
+    def step(self, state=None):
+        m, st = self.model, self.state
+        self._begin()
+        self._rates(st.x, st.v, st.rho, st.p, self.viscous, 1)
+        self._choose_dt(self.viscous)
+        wp.launch(F.predictor, dim=m.n, device=m.device,
+                  inputs=[m.params, st.dt, st.x, st.v, st.rho, st.a, st.drho, m.kind, st.active, m.dynamic_boundary],
+                  outputs=[st.xh, st.vh, st.rhoh, st.ph])
+        self._rates(st.xh, st.vh, st.rhoh, st.ph, self.viscous, 0)
+        wp.launch(F.corrector_explicit, dim=m.n, device=m.device,
+                  inputs=[m.params, st.dt, st.x, st.v, st.rho, st.p, st.a, st.drho, m.kind, st.active,
+                          m.dynamic_boundary])
+        self._end()
+
+
+class SemiImplicitSolver(_Base):
+    name = "semi_implicit"
+
+    def __init__(self, model, state):
+        super().__init__(model, state)
+        self.linear = ViscousSolver(model, state.active, model.scene.solver.linear)
+        self.v_new = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
+        self.rhs = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
+        self.viscous = model.plan.has("viscosity.morris1997")
+
+    def step(self, state=None):
+        m, st = self.model, self.state
+        self._begin()
+        # 1) inviscid rates at n (grid built on x^n)
+        self._rates(st.x, st.v, st.rho, st.p, 0, 1)
+        self._choose_dt(0)
+        # 2) x*, rho*, and u* = u^n + a_bar dt/2 as the right-hand side, solved in place
+        wp.launch(F.predictor, dim=m.n, device=m.device,
+                  inputs=[m.params, st.dt, st.x, st.v, st.rho, st.a, st.drho, m.kind, st.active, m.dynamic_boundary],
+                  outputs=[st.xh, st.vh, st.rhoh, st.ph])
+        if self.viscous:
+            wp.copy(self.v_new, st.vh)  # the right-hand side
+            if m.scene.solver.linear.warm_start:
+                wp.copy(st.vh, st.v)
+            self.linear.solve(self.grid, st.x, st.rho, st.mu, st.v, st.dt, 0.5, self.v_new, st.vh)
+        # 3) inviscid rates at n*
+        self._rates(st.xh, st.vh, st.rhoh, st.ph, 0, 0)
+        # 4) u^(n+1) from (I - dt V*) u = u^n + a_bar* dt, then trapezoidal positions
+        wp.launch(F.explicit_rhs, dim=m.n, device=m.device, inputs=[st.dt, 1.0, st.v, st.a, m.kind],
+                  outputs=[self.v_new])
+        if self.viscous:
+            wp.copy(self.rhs, self.v_new)
+            if m.scene.solver.linear.warm_start:
+                wp.copy(self.v_new, st.vh)
+            self.linear.solve(self.grid, st.xh, st.rhoh, st.mu, st.vh, st.dt, 1.0, self.rhs, self.v_new)
+        wp.launch(F.corrector_semi_implicit, dim=m.n, device=m.device,
+                  inputs=[m.params, st.dt, st.x, st.v, self.v_new, st.rho, st.p, st.drho, m.kind, st.active,
+                          m.dynamic_boundary])
+        self._end()
+
+
+def make_solver(model, state, scheme: str | None = None):
+    scheme = scheme or model.scene.solver.scheme
+    if scheme == "explicit":
+        return ExplicitSolver(model, state)
+    if scheme == "semi_implicit":
+        return SemiImplicitSolver(model, state)
+    raise ValueError(f"unknown scheme {scheme!r}")

@@ -1,0 +1,329 @@
+"""Warp kernels of the WCSPH fluid: boundary treatment, rates (continuity, pressure, gravity,
+explicit viscosity), the predictor-corrector updates of GPUSPH, the time step, and the
+per-step health check.
+
+Arrays (N = fluid + boundary particles, fluid first):
+  x, v [m, m/s] vec3 (N,); rho [kg/m^3], p [Pa], mass [kg], mu [Pa s] float32 (N,);
+  kind, active int32 (N,); v_wall [m/s] vec3 (N,); a [m/s^2] vec3 (N,);
+  drho [kg/m^3/s] float32 (N,); dt_terms float32 (4,): min over fluid of h/|a| [s^2],
+  h/c [s], h^2/nu [s], thermal [s]; health int32 (4,): NaN count, overspeed count,
+  particles lost through the domain faces, collapsed time steps; vmax float32 (1,) [m/s].
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .kernels import (BOUNDARY, DIFFUSION_FOURTAKAS, DIFFUSION_NONE, FLUID, SphParams, image_shift,
+                      morris_coefficient, pair_viscosity, sound_speed, tait_density, tait_pressure, wendland_f,
+                      wendland_w)
+
+BIG = wp.constant(1.0e30)
+
+
+NOSLIP_NONE = wp.constant(0)
+NOSLIP_ADAMI = wp.constant(1)
+NOSLIP_MORRIS = wp.constant(2)
+
+
+@wp.kernel
+def boundary_state(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                   rho: wp.array(dtype=float), p: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                   active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
+                   wall_nd: wp.array(dtype=wp.vec4), dummy_pressure: int, noslip: int):
+    """What the fluid sees at boundary particle i, from its fluid neighbours f (Shepard weights W_if).
+
+    Pressure (dummy particles, Adami, Hu & Adams 2012, eqs. 27-28; static walls, a_w = 0):
+      p_i = (sum_f p_f W + g . sum_f rho_f r_if W) / sum_f W, rho_i from the inverse Tait law.
+    Velocity for the viscous term (no-slip):
+      adami2012 (eq. 23):  v_i = 2 v_wall - v~,   v~ = sum_f v_f W / sum_f W;
+      morris1997 (sec. 3, mirror through the surface): v_i = v_wall - (d_i / d~) (v~ - v_wall),
+        d_i the depth of i below the surface, d~ = sum_f W d_f / sum_f W the mean distance of
+        those fluid particles above it (d_f = n_i . (x_f - x_i) - d_i), ratio capped at 4.
+    Writes only boundary entries and reads only fluid ones, so it runs in place."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if kind[i] != BOUNDARY:
+        return
+    xi = x[i]
+    nd = wall_nd[i]
+    nrm = wp.vec3(nd[0], nd[1], nd[2])
+    sw = float(0.0)
+    spw = float(0.0)
+    sdw = float(0.0)
+    srw = wp.vec3(0.0, 0.0, 0.0)
+    svw = wp.vec3(0.0, 0.0, 0.0)
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if kind[j] != FLUID or active[j] == 0:
+                continue
+            rij = xq - x[j]
+            r = wp.length(rij)
+            if r >= P.support:
+                continue
+            w = wendland_w(r, P.h, P.alpha_d)
+            sw += w
+            spw += p[j] * w
+            srw += rho[j] * w * rij
+            svw += v[j] * w
+            sdw += w * (wp.dot(nrm, -rij) - nd[3])
+    vw = v_wall[i]
+    if sw > 0.0:
+        if dummy_pressure != 0:
+            pw = (spw + wp.dot(P.gravity, srw)) / sw
+            p[i] = pw
+            rho[i] = tait_density(pw, P)
+        vt = svw / sw
+        if noslip == NOSLIP_ADAMI:
+            v[i] = 2.0 * vw - vt
+        elif noslip == NOSLIP_MORRIS:
+            dm = sdw / sw
+            ratio = float(1.0)
+            if dm > 0.0:
+                ratio = wp.min(nd[3] / dm, 4.0)
+            v[i] = vw - ratio * (vt - vw)
+        else:
+            v[i] = vw
+    else:
+        if dummy_pressure != 0:
+            p[i] = 0.0
+            rho[i] = P.rho0
+        v[i] = vw
+
+
+@wp.kernel
+def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
+                kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
+                v_wall: wp.array(dtype=wp.vec3), include_viscosity: int, dynamic_boundary: int, want_dt: int,
+                a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), dt_terms: wp.array(dtype=float)):
+    """Density rate and acceleration of every fluid particle (and the density rate of dynamic
+    boundary particles, Crespo et al. 2007).
+
+    drho_i = rho_i sum_j m_j/rho_j (v_i - v_j) . grad W_ij                    (continuity)
+           + 2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) (x_j - x_i) . grad W_ij / r^2 m_j/rho_j
+             (fluid pairs only; Molteni & Colagrossi 2009 eq. 9, rho^H_ji = rho0 g.(x_j - x_i)/c0^2
+              removes the hydrostatic part, Fourtakas et al. 2019 eq. 14)
+    a_i = g - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - [sum_j K_ij (v_i - v_j)]  (Morris 1997)
+    """
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    ki = kind[i]
+    if active[i] == 0 or (ki != FLUID and dynamic_boundary == 0):
+        a[i] = wp.vec3(0.0, 0.0, 0.0)
+        drho[i] = 0.0
+        return
+    xi = x[i]
+    vi = v[i]
+    vci = vi
+    if ki != FLUID:
+        vci = v_wall[i]
+    rhoi = rho[i]
+    pi = p[i]
+    mui = mu[i]
+    pterm_i = pi / (rhoi * rhoi)
+    acc = wp.vec3(0.0, 0.0, 0.0)
+    dr = float(0.0)
+    sup2 = P.support * P.support
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            kj = kind[j]
+            if active[j] == 0 or (ki != FLUID and kj != FLUID):
+                continue
+            rij = xq - x[j]
+            r2 = wp.dot(rij, rij)
+            if r2 >= sup2 or r2 == 0.0:
+                continue
+            r = wp.sqrt(r2)
+            f = wendland_f(r, P.h, P.alpha_f)
+            grad = f * rij
+            mj = mass[j]
+            rhoj = rho[j]
+            vcj = v[j]
+            if kj != FLUID:
+                vcj = v_wall[j]
+            dr += rhoi * mj / rhoj * wp.dot(vci - vcj, grad)
+            if ki == FLUID:
+                if kj == FLUID and P.diffusion != DIFFUSION_NONE:
+                    d = rhoj - rhoi
+                    if P.diffusion == DIFFUSION_FOURTAKAS:
+                        d -= P.rho0 * wp.dot(P.g_hydro, -rij) / (P.c0 * P.c0)
+                    dr += 2.0 * P.delta * P.h * P.c0 * d * (-f) * mj / rhoj
+                acc -= mj * (pterm_i + p[j] / (rhoj * rhoj)) * grad
+                if include_viscosity != 0:
+                    muj = mui
+                    if kj == FLUID:
+                        muj = mu[j]
+                    kij = morris_coefficient(pair_viscosity(mui, muj, P), mj, rhoi, rhoj, f, r2, P.eta2)
+                    acc -= kij * (vi - v[j])
+    drho[i] = dr
+    if ki == FLUID:
+        acc += P.gravity
+        a[i] = acc
+        if want_dt != 0:
+            amag = wp.length(acc)
+            if amag > 0.0:
+                wp.atomic_min(dt_terms, 0, P.h / amag)
+            wp.atomic_min(dt_terms, 1, P.h / sound_speed(rhoi, P))
+            if mui > 0.0:
+                wp.atomic_min(dt_terms, 2, rhoi * P.h * P.h / mui)
+    else:
+        a[i] = wp.vec3(0.0, 0.0, 0.0)
+
+
+@wp.kernel
+def predictor(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+              rho: wp.array(dtype=float), a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float),
+              kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), dynamic_boundary: int,
+              xh: wp.array(dtype=wp.vec3), vh: wp.array(dtype=wp.vec3), rhoh: wp.array(dtype=float),
+              ph: wp.array(dtype=float)):
+    """GPUSPH step 2: x* = x + u dt/2, u* = u + a dt/2 (the right-hand side of the implicit
+    system in the semi-implicit scheme), rho* = rho + drho dt/2, p* = p(rho*)."""
+    i = wp.tid()
+    hdt = 0.5 * dt[0]
+    if kind[i] == FLUID and active[i] != 0:
+        xh[i] = x[i] + v[i] * hdt
+        vh[i] = v[i] + a[i] * hdt
+    else:
+        xh[i] = x[i]
+        vh[i] = v[i]
+    if kind[i] == FLUID or dynamic_boundary != 0:
+        r = rho[i] + drho[i] * hdt
+        if kind[i] != FLUID:
+            r = wp.max(r, P.rho0)  # walls push, never pull (no tensile sticking of dynamic boundaries)
+        rhoh[i] = r
+        ph[i] = tait_pressure(r, P)
+    else:
+        rhoh[i] = rho[i]
+
+
+@wp.kernel
+def corrector_explicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3),
+                       v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float), p: wp.array(dtype=float),
+                       a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                       active: wp.array(dtype=wp.int32), dynamic_boundary: int):
+    """GPUSPH explicit step 4: x = x + (u + a* dt/2) dt, u = u + a* dt, rho = rho + drho* dt."""
+    i = wp.tid()
+    h = dt[0]
+    if kind[i] == FLUID and active[i] != 0:
+        x[i] = x[i] + (v[i] + a[i] * (0.5 * h)) * h
+        v[i] = v[i] + a[i] * h
+    if kind[i] == FLUID or dynamic_boundary != 0:
+        r = rho[i] + drho[i] * h
+        if kind[i] != FLUID:
+            r = wp.max(r, P.rho0)
+        rho[i] = r
+        p[i] = tait_pressure(r, P)
+
+
+@wp.kernel
+def corrector_semi_implicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3),
+                            v: wp.array(dtype=wp.vec3), v_new: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+                            p: wp.array(dtype=float), drho: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                            active: wp.array(dtype=wp.int32), dynamic_boundary: int):
+    """Semi-implicit step 4b: trapezoidal positions x = x + (u^n + u^(n+1)) dt/2, u = u^(n+1)."""
+    i = wp.tid()
+    h = dt[0]
+    if kind[i] == FLUID and active[i] != 0:
+        x[i] = x[i] + (v[i] + v_new[i]) * (0.5 * h)
+        v[i] = v_new[i]
+    if kind[i] == FLUID or dynamic_boundary != 0:
+        r = rho[i] + drho[i] * h
+        if kind[i] != FLUID:
+            r = wp.max(r, P.rho0)
+        rho[i] = r
+        p[i] = tait_pressure(r, P)
+
+
+@wp.kernel
+def explicit_rhs(dt: wp.array(dtype=float), scale: float, v: wp.array(dtype=wp.vec3), a: wp.array(dtype=wp.vec3),
+                 kind: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.vec3)):
+    """out = u + a (scale dt) for fluid particles (the right-hand side of a viscous solve)."""
+    i = wp.tid()
+    if kind[i] == FLUID:
+        out[i] = v[i] + a[i] * (scale * dt[0])
+    else:
+        out[i] = v[i]
+
+
+@wp.kernel
+def wrap_and_check(P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                   rho: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                   v_limit: float, health: wp.array(dtype=wp.int32), vmax: wp.array(dtype=float)):
+    """Wrap positions along periodic axes; deactivate particles that left the domain through
+    a non-periodic face; count NaNs and speeds above v_limit (device-side, read at sync)."""
+    i = wp.tid()
+    if kind[i] != FLUID or active[i] == 0:
+        return
+    xi = x[i]
+    vi = v[i]
+    s = wp.dot(vi, vi) + rho[i] + wp.dot(xi, xi)
+    if wp.isnan(s) or wp.isinf(s):
+        wp.atomic_add(health, 0, 1)
+        return
+    sp = wp.length(vi)
+    wp.atomic_max(vmax, 0, sp)
+    if sp > v_limit:
+        wp.atomic_add(health, 1, 1)
+    out = int(0)
+    for d in range(3):
+        length = P.hi[d] - P.lo[d]
+        if P.periodic[d] != 0:
+            if xi[d] < P.lo[d]:
+                xi[d] = xi[d] + length
+            elif xi[d] >= P.hi[d]:
+                xi[d] = xi[d] - length
+        elif xi[d] < P.lo[d] or xi[d] > P.hi[d]:
+            out = 1
+    x[i] = xi
+    if out != 0:
+        active[i] = 0
+        v[i] = wp.vec3(0.0, 0.0, 0.0)
+        wp.atomic_add(health, 2, 1)
+
+
+@wp.kernel
+def compute_dt(dt_terms: wp.array(dtype=float), C1: float, C2: float, C3: float, C4: float, use_viscous: int,
+               use_thermal: int, dt_max: float, dt_min: float, dt: wp.array(dtype=float),
+               t: wp.array(dtype=wp.float64), step: wp.array(dtype=wp.int32), dt_log: wp.array(dtype=float),
+               health: wp.array(dtype=wp.int32)):
+    """dt = min(C1 sqrt(h/|a|), C2 h/c, [C3 rho h^2/mu], [C4 rho c_p h^2/k], dt_max) (GPUSPH);
+    advances t and the step counter. dt_log keeps [dt, accel, sound, viscous, thermal] limits."""
+    d_acc = C1 * wp.sqrt(dt_terms[0])
+    d_snd = C2 * dt_terms[1]
+    d_vis = C3 * dt_terms[2]
+    d_th = C4 * dt_terms[3]
+    d = wp.min(wp.min(d_acc, d_snd), dt_max)
+    if use_viscous != 0:
+        d = wp.min(d, d_vis)
+    if use_thermal != 0:
+        d = wp.min(d, d_th)
+    if d < dt_min:
+        wp.atomic_add(health, 3, 1)
+        d = dt_min
+    dt[0] = d
+    dt_log[0] = d
+    dt_log[1] = d_acc
+    dt_log[2] = d_snd
+    dt_log[3] = d_vis
+    dt_log[4] = d_th
+    t[0] = t[0] + wp.float64(d)
+    step[0] = step[0] + 1
+
+
+@wp.kernel
+def reset_dt_terms(dt_terms: wp.array(dtype=float)):
+    i = wp.tid()
+    dt_terms[i] = BIG

@@ -1,0 +1,310 @@
+"""The implicit viscous operator of the semi-implicit scheme (Zago et al. 2018).
+
+Each velocity component u solves (I - theta dt V) u = b, with V the Morris operator
+(V u)_i = -sum_j K_ij (u_i - u_j), K_ij from :func:`morris_coefficient`. Scaled by the
+particle mass, m_i K_ij is symmetric in i and j, so for the fluid unknowns
+
+  y_i = m_i [ u_i + theta dt sum_{j fluid} K_ij (u_i - u_j) + theta dt sum_{j wall} K_ij u_i ]
+
+is symmetric positive definite (diagonally dominant); wall neighbours, whose velocity is
+known, go to the diagonal and to the right-hand side m_i [ b_i + theta dt sum_{j wall} K_ij u_j ].
+The form u_i + sum c_ij (u_i - u_j) keeps float32 accuracy (not D u - sum c_ij u_j).
+
+The three components share the matrix, so one product applies it to a vec3 per particle.
+
+Arrays: cols int32 (N*K,) neighbour index; vals float32 (N*K,) theta dt K_ij [-];
+count int32 (N,); wall_diag float32 (N,) theta dt sum_wall K_ij [-]; wall_rhs vec3 (N,)
+theta dt sum_wall K_ij u_j [m/s]; dinv float32 (N,) Jacobi preconditioner [1/kg];
+acc vec3d (4, S) partial sums of the CG reductions (S slots, fewer atomic collisions).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .kernels import FLUID, SphParams, image_shift, morris_coefficient, pair_viscosity, wendland_f
+
+N_SLOTS = 64
+Q_PAP = wp.constant(0)
+Q_RZ = wp.constant(1)
+Q_RR = wp.constant(2)
+Q_BB = wp.constant(3)
+
+
+@wp.func
+def is_unknown(i: int, kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32)):
+    return kind[i] == FLUID and active[i] != 0
+
+
+@wp.kernel
+def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+                     mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                     mu: wp.array(dtype=float), v: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float), theta: float,
+                     store: int, k_max: int, cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
+                     count: wp.array(dtype=wp.int32), wall_diag: wp.array(dtype=float),
+                     wall_rhs: wp.array(dtype=wp.vec3), dinv: wp.array(dtype=float),
+                     overflow: wp.array(dtype=wp.int32)):
+    """Rows of the operator for fluid particle i (ELL layout with k_max slots if store != 0),
+    its wall terms and its Jacobi preconditioner 1 / (m_i (1 + theta dt sum_j K_ij))."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if not is_unknown(i, kind, active):
+        count[i] = 0
+        wall_diag[i] = 0.0
+        wall_rhs[i] = wp.vec3(0.0, 0.0, 0.0)
+        dinv[i] = 0.0
+        return
+    tdt = theta * dt[0]
+    xi = x[i]
+    rhoi = rho[i]
+    mui = mu[i]
+    n = int(0)
+    diag = float(0.0)
+    wd = float(0.0)
+    wr = wp.vec3(0.0, 0.0, 0.0)
+    sup2 = P.support * P.support
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if active[j] == 0:
+                continue
+            rij = xq - x[j]
+            r2 = wp.dot(rij, rij)
+            if r2 >= sup2 or r2 == 0.0:
+                continue
+            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+            muj = mui
+            if kind[j] == FLUID:
+                muj = mu[j]
+            c = tdt * morris_coefficient(pair_viscosity(mui, muj, P), mass[j], rhoi, rho[j], f, r2, P.eta2)
+            diag += c
+            if kind[j] == FLUID:
+                if store != 0:
+                    if n < k_max:
+                        cols[i * k_max + n] = j
+                        vals[i * k_max + n] = c
+                    else:
+                        wp.atomic_add(overflow, 0, 1)
+                n += 1
+            else:
+                wd += c
+                wr += c * v[j]
+    count[i] = wp.min(n, k_max)
+    wall_diag[i] = wd
+    wall_rhs[i] = wr
+    dinv[i] = 1.0 / (mass[i] * (1.0 + diag))
+
+
+@wp.kernel
+def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float), count: wp.array(dtype=wp.int32),
+                    k_max: int, wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float),
+                    kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3),
+                    y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """y = A u from the stored rows; accumulates u . y per component into acc[Q_PAP]."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        y[i] = wp.vec3(0.0, 0.0, 0.0)
+        return
+    ui = u[i]
+    s = ui * (1.0 + wall_diag[i])
+    base = i * k_max
+    for n in range(count[i]):
+        s += vals[base + n] * (ui - u[cols[base + n]])
+    yi = mass[i] * s
+    y[i] = yi
+    wp.atomic_add(acc, Q_PAP, i % 64, wp.vec3d(wp.float64(ui[0] * yi[0]), wp.float64(ui[1] * yi[1]),
+                                               wp.float64(ui[2] * yi[2])))
+
+
+@wp.kernel
+def apply_matrix_free(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+                      mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                      mu: wp.array(dtype=float), dt: wp.array(dtype=float), theta: float,
+                      wall_diag: wp.array(dtype=float), u: wp.array(dtype=wp.vec3), y: wp.array(dtype=wp.vec3),
+                      acc: wp.array2d(dtype=wp.vec3d)):
+    """y = A u with the coefficients recomputed in the neighbour loop (no stored rows)."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if not is_unknown(i, kind, active):
+        y[i] = wp.vec3(0.0, 0.0, 0.0)
+        return
+    tdt = theta * dt[0]
+    xi = x[i]
+    rhoi = rho[i]
+    mui = mu[i]
+    ui = u[i]
+    s = ui * (1.0 + wall_diag[i])
+    sup2 = P.support * P.support
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if kind[j] != FLUID or active[j] == 0:
+                continue
+            rij = xq - x[j]
+            r2 = wp.dot(rij, rij)
+            if r2 >= sup2 or r2 == 0.0:
+                continue
+            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+            c = tdt * morris_coefficient(pair_viscosity(mui, mu[j], P), mass[j], rhoi, rho[j], f, r2, P.eta2)
+            s += c * (ui - u[j])
+    yi = mass[i] * s
+    y[i] = yi
+    wp.atomic_add(acc, Q_PAP, i % 64, wp.vec3d(wp.float64(ui[0] * yi[0]), wp.float64(ui[1] * yi[1]),
+                                               wp.float64(ui[2] * yi[2])))
+
+
+@wp.func
+def cw(a: wp.vec3, b: wp.vec3):
+    """Componentwise product in float64."""
+    return wp.vec3d(wp.float64(a[0] * b[0]), wp.float64(a[1] * b[1]), wp.float64(a[2] * b[2]))
+
+
+@wp.kernel
+def cg_init(b: wp.array(dtype=wp.vec3), wall_rhs: wp.array(dtype=wp.vec3), mass: wp.array(dtype=float),
+            dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+            ax: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3), z: wp.array(dtype=wp.vec3),
+            p: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """r = m (b + wall_rhs) - A x0, z = D^-1 r, p = z; accumulates r.z and |rhs|^2."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        r[i] = wp.vec3(0.0, 0.0, 0.0)
+        z[i] = wp.vec3(0.0, 0.0, 0.0)
+        p[i] = wp.vec3(0.0, 0.0, 0.0)
+        return
+    bi = mass[i] * (b[i] + wall_rhs[i])
+    ri = bi - ax[i]
+    zi = dinv[i] * ri
+    r[i] = ri
+    z[i] = zi
+    p[i] = zi
+    s = i % 64
+    wp.atomic_add(acc, Q_RZ, s, cw(ri, zi))
+    wp.atomic_add(acc, Q_BB, s, cw(bi, bi))
+
+
+@wp.kernel
+def cg_update_xr(alpha: wp.array(dtype=wp.vec3d), p: wp.array(dtype=wp.vec3), ap: wp.array(dtype=wp.vec3),
+                 dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                 x: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3), z: wp.array(dtype=wp.vec3),
+                 acc: wp.array2d(dtype=wp.vec3d)):
+    """x += alpha p, r -= alpha A p, z = D^-1 r (per component); accumulates r.z and r.r."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        return
+    al = alpha[0]
+    a = wp.vec3(float(al[0]), float(al[1]), float(al[2]))
+    pi = p[i]
+    x[i] = x[i] + wp.cw_mul(a, pi)
+    ri = r[i] - wp.cw_mul(a, ap[i])
+    zi = dinv[i] * ri
+    r[i] = ri
+    z[i] = zi
+    s = i % 64
+    wp.atomic_add(acc, Q_RZ, s, cw(ri, zi))
+    wp.atomic_add(acc, Q_RR, s, cw(ri, ri))
+
+
+@wp.kernel
+def cg_update_p(beta: wp.array(dtype=wp.vec3d), z: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
+                active: wp.array(dtype=wp.int32), p: wp.array(dtype=wp.vec3)):
+    """p = z + beta p (per component)."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        return
+    bt = beta[0]
+    p[i] = z[i] + wp.cw_mul(wp.vec3(float(bt[0]), float(bt[1]), float(bt[2])), p[i])
+
+
+@wp.func
+def slot_sum(acc: wp.array2d(dtype=wp.vec3d), q: int):
+    s = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for k in range(64):
+        s += acc[q, k]
+        acc[q, k] = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    return s
+
+
+@wp.kernel
+def cg_start(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
+             iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32), best: wp.array(dtype=wp.float64)):
+    """Sums the initial reductions; the loop runs while cond != 0."""
+    rz[0] = slot_sum(acc, Q_RZ)
+    bb[0] = slot_sum(acc, Q_BB)
+    iters[0] = 0
+    cond[0] = 1
+    best[0] = wp.float64(1.0e300)
+    best[1] = wp.float64(1.0e300)
+
+
+@wp.kernel
+def cg_alpha(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), alpha: wp.array(dtype=wp.vec3d)):
+    pap = slot_sum(acc, Q_PAP)
+    a = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    r = rz[0]
+    for c in range(3):
+        if pap[c] > wp.float64(0.0):
+            a[c] = r[c] / pap[c]
+    alpha[0] = a
+
+
+@wp.kernel
+def cg_beta(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
+            beta: wp.array(dtype=wp.vec3d), tol: float, max_iter: int, stagnation: int,
+            iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64),
+            best: wp.array(dtype=wp.float64)):
+    """beta = r.z_new / r.z; stop when max_c |r_c|/|b_c| <= tol, at max_iter, or (stagnation != 0)
+    when 10 more iterations improved the best residual by less than 1%."""
+    rz_new = slot_sum(acc, Q_RZ)
+    rr = slot_sum(acc, Q_RR)
+    old = rz[0]
+    b = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    worst = wp.float64(0.0)
+    bv = bb[0]
+    for c in range(3):
+        if old[c] > wp.float64(0.0):
+            b[c] = rz_new[c] / old[c]
+        if bv[c] > wp.float64(0.0):
+            worst = wp.max(worst, wp.sqrt(rr[c] / bv[c]))
+    beta[0] = b
+    rz[0] = rz_new
+    it = iters[0] + 1
+    iters[0] = it
+    rel[0] = worst
+    done = int(0)
+    if worst <= wp.float64(tol) or it >= max_iter:
+        done = 1
+    if stagnation != 0:
+        if worst < best[0]:
+            best[0] = worst
+        if it % 10 == 0:
+            if best[0] > wp.float64(0.99) * best[1]:
+                done = 1
+            best[1] = best[0]
+    if done != 0:
+        cond[0] = 0
+
+
+@wp.kernel
+def cg_record(iters: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64), tol: float, stagnation: int,
+              stats: wp.array(dtype=wp.float64)):
+    """Run totals read at sync points: [solves, iterations, max iterations, not converged,
+    last relative residual, max relative residual]."""
+    it = iters[0]
+    r = rel[0]
+    stats[0] = stats[0] + wp.float64(1.0)
+    stats[1] = stats[1] + wp.float64(it)
+    stats[2] = wp.max(stats[2], wp.float64(it))
+    if r > wp.float64(tol) and (stagnation == 0 or r > wp.float64(1.0e-4)):
+        stats[3] = stats[3] + wp.float64(1.0)
+    stats[4] = r
+    stats[5] = wp.max(stats[5], r)

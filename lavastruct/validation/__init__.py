@@ -1,0 +1,1 @@
+"""Analytic and published reference solutions used by the tests and benchmarks."""

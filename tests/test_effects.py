@@ -1,0 +1,73 @@
+"""Only the effects a scene calls for: their fields are the only ones allocated, their kernels
+the only ones launched; a scene with no bodies builds no coupling."""
+
+import sys
+
+import warp as wp
+
+from conftest import DEVICE, channel
+from lavastruct.effects import plan_effects
+from lavastruct.model import build
+from lavastruct.scene import scene_from_dict
+from lavastruct.solve.integrators import make_solver
+
+THERMAL = ("temperature", "T", "dTdt", "heat")
+
+
+def launched_kernels(scene, monkeypatch, steps=2):
+    model, state = build(scene, DEVICE)
+    solver = make_solver(model, state)
+    names = []
+    real = wp.launch
+
+    def spy(kernel, *a, **k):
+        names.append(kernel.key)
+        return real(kernel, *a, **k)
+
+    monkeypatch.setattr(wp, "launch", spy)
+    for _ in range(steps):
+        solver.step()
+    monkeypatch.setattr(wp, "launch", real)
+    return model, state, set(names)
+
+
+def test_isothermal_scene_has_no_thermal_field_or_kernel(monkeypatch):
+    scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3}))
+    plan = plan_effects(scene)
+    assert not any(n.startswith("heat") for n in plan.names)
+    model, state, names = launched_kernels(scene, monkeypatch)
+    fields = state.fields()
+    assert not any(t in fields for t in THERMAL)
+    assert not any("heat" in n or "thermal" in n or "temperature" in n for n in names), names
+    # every launched kernel is declared by an active effect (plus the CG internals)
+    declared = set(plan.kernels)
+    undeclared = {n for n in names if n not in declared and not n.startswith("cg_") and n != "reset_dt_terms"
+                  and n != "compute_dt"}
+    assert not undeclared, undeclared
+
+
+def test_explicit_scene_builds_no_linear_solver(monkeypatch):
+    scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3, "scheme": "explicit"}))
+    _, _, names = launched_kernels(scene, monkeypatch)
+    assert not any(n.startswith("cg_") or "viscous" in n for n in names)
+    scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3, "scheme": "semi_implicit"}))
+    _, _, names = launched_kernels(scene, monkeypatch)
+    assert "assemble_viscous" in names and "cg_update_xr" in names
+
+
+def test_scene_without_bodies_builds_no_coupling(monkeypatch):
+    sys.modules.pop("newton", None)
+    scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3}))
+    plan = plan_effects(scene)
+    assert not any(n.startswith("coupling") for n in plan.names)
+    _, _, names = launched_kernels(scene, monkeypatch)
+    assert "newton" not in sys.modules, "a scene with no bodies must not even import Newton"
+    assert not any("body" in n or "coupling" in n for n in names)
+
+
+def test_disabled_effect_is_not_launched(monkeypatch):
+    scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3},
+                                    effects_disable=["density_diffusion.fourtakas2019"]))
+    assert "density_diffusion.fourtakas2019" not in plan_effects(scene).names
+    model, _, _ = launched_kernels(scene, monkeypatch, steps=1)
+    assert model.params.diffusion == 0
