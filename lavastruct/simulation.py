@@ -21,7 +21,7 @@ import warp as wp
 from .errors import BlowUpError
 from .model import build, kinetic_energy
 from .scene.loader import scene_to_dict
-from .solve.integrators import ExplicitSolver, SemiImplicitSolver
+from .solve.integrators import ExplicitSolver, SemiImplicitSolver, make_extensions
 
 log = logging.getLogger("lavastruct")
 
@@ -51,10 +51,11 @@ class Simulation:
         self.model, self.state = build(scene, device)
         s = scene.solver
         self.solvers = {}
+        self.extensions = make_extensions(self.model, self.state)
         if s.scheme in ("explicit", "auto"):
-            self.solvers["explicit"] = ExplicitSolver(self.model, self.state)
+            self.solvers["explicit"] = ExplicitSolver(self.model, self.state, self.extensions)
         if s.scheme in ("semi_implicit", "auto"):
-            self.solvers["semi_implicit"] = SemiImplicitSolver(self.model, self.state)
+            self.solvers["semi_implicit"] = SemiImplicitSolver(self.model, self.state, self.extensions)
         self.scheme = "explicit" if s.scheme == "auto" else s.scheme
         self._graphs: dict[str, object] = {}
         self._use_graph = s.cuda_graph and wp.get_device(device).is_cuda

@@ -26,12 +26,38 @@ from ..sph import fluid as F
 from .linear import ViscousSolver
 
 
+class Extension:
+    """A runtime effect plugged into a step (heat, variable rheology, body coupling, ...).
+
+    Every hook only launches kernels (no allocation, no host read). ``stage`` is 0 at instant n
+    and 1 at n*; ``solver.stage_arrays(stage)`` gives that stage's (x, v, rho, p). Hooks:
+      before_rates(solver, stage)  after the boundary pass, before the fluid rates
+                                   (e.g. viscosity from temperature; body particles placed)
+      after_rates(solver, stage)   after the fluid rates (e.g. conduction rates, loads on bodies;
+                                   a thermal dt limit goes to state.dt_terms[3] at stage 0)
+      predict(solver)              after the predictor (half-step of own fields)
+      correct(solver)              after the corrector (full step of own fields, body update)
+    ``uses_thermal_dt`` makes compute_dt apply the C4 condition.
+    """
+
+    uses_thermal_dt = False
+
+    def before_rates(self, solver, stage: int): ...
+
+    def after_rates(self, solver, stage: int): ...
+
+    def predict(self, solver): ...
+
+    def correct(self, solver): ...
+
+
 class _Base:
     name = "base"
 
-    def __init__(self, model, state):
+    def __init__(self, model, state, extensions=()):
         self.model = model
         self.state = state
+        self.extensions = list(extensions)
         s = model.scene.solver
         self.cfl = s.cfl
         self.grid = wp.HashGrid(128, 128, 128, device=model.device)
@@ -41,19 +67,28 @@ class _Base:
         self.dummy = model.dynamic_boundary == 0
         self.noslip = {"none": F.NOSLIP_NONE, "adami2012": F.NOSLIP_ADAMI, "morris1997": F.NOSLIP_MORRIS}[s.noslip]
         self.boundary_pass = self.dummy or s.noslip != "none"
-        self.use_thermal = 0
+        self.use_thermal = 1 if any(e.uses_thermal_dt for e in self.extensions) else 0
+
+    def stage_arrays(self, stage: int):
+        st = self.state
+        return (st.x, st.v, st.rho, st.p) if stage == 0 else (st.xh, st.vh, st.rhoh, st.ph)
 
     def _rates(self, x, v, rho, p, include_viscosity: int, want_dt: int):
         m, st = self.model, self.state
+        stage = 0 if want_dt else 1
         self.grid.build(x, self.cell)
         if self.boundary_pass:
             wp.launch(F.boundary_state, dim=m.n, device=m.device,
                       inputs=[self.grid.id, m.params, x, v, rho, p, m.kind, st.active, m.v_wall, m.wall_nd,
                               1 if self.dummy else 0, self.noslip])
+        for e in self.extensions:
+            e.before_rates(self, stage)
         wp.launch(F.fluid_rates, dim=m.n, device=m.device,
                   inputs=[self.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, st.mu, m.v_wall,
                           include_viscosity, m.dynamic_boundary, want_dt],
                   outputs=[st.a, st.drho, st.dt_terms])
+        for e in self.extensions:
+            e.after_rates(self, stage)
 
     def _choose_dt(self, use_viscous: int):
         m, st, c = self.model, self.state, self.cfl
@@ -84,8 +119,8 @@ class _Base:
 class ExplicitSolver(_Base):
     name = "explicit"
 
-    def __init__(self, model, state):
-        super().__init__(model, state)
+    def __init__(self, model, state, extensions=()):
+        super().__init__(model, state, extensions)
         self.viscous = 1 if model.plan.has("viscosity.morris1997") else 0
 
     def step(self, state=None):
@@ -96,18 +131,22 @@ class ExplicitSolver(_Base):
         wp.launch(F.predictor, dim=m.n, device=m.device,
                   inputs=[m.params, st.dt, st.x, st.v, st.rho, st.a, st.drho, m.kind, st.active, m.dynamic_boundary],
                   outputs=[st.xh, st.vh, st.rhoh, st.ph])
+        for e in self.extensions:
+            e.predict(self)
         self._rates(st.xh, st.vh, st.rhoh, st.ph, self.viscous, 0)
         wp.launch(F.corrector_explicit, dim=m.n, device=m.device,
                   inputs=[m.params, st.dt, st.x, st.v, st.rho, st.p, st.a, st.drho, m.kind, st.active,
                           m.dynamic_boundary])
+        for e in self.extensions:
+            e.correct(self)
         self._end()
 
 
 class SemiImplicitSolver(_Base):
     name = "semi_implicit"
 
-    def __init__(self, model, state):
-        super().__init__(model, state)
+    def __init__(self, model, state, extensions=()):
+        super().__init__(model, state, extensions)
         self.linear = ViscousSolver(model, state.active, model.scene.solver.linear)
         self.v_new = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.rhs = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
@@ -123,6 +162,8 @@ class SemiImplicitSolver(_Base):
         wp.launch(F.predictor, dim=m.n, device=m.device,
                   inputs=[m.params, st.dt, st.x, st.v, st.rho, st.a, st.drho, m.kind, st.active, m.dynamic_boundary],
                   outputs=[st.xh, st.vh, st.rhoh, st.ph])
+        for e in self.extensions:
+            e.predict(self)
         if self.viscous:
             wp.copy(self.v_new, st.vh)  # the right-hand side
             if m.scene.solver.linear.warm_start:
@@ -141,13 +182,25 @@ class SemiImplicitSolver(_Base):
         wp.launch(F.corrector_semi_implicit, dim=m.n, device=m.device,
                   inputs=[m.params, st.dt, st.x, st.v, self.v_new, st.rho, st.p, st.drho, m.kind, st.active,
                           m.dynamic_boundary])
+        for e in self.extensions:
+            e.correct(self)
         self._end()
 
 
-def make_solver(model, state, scheme: str | None = None):
+#: effect name -> factory(model, state) -> Extension; filled by the modules that implement them
+EXTENSIONS: dict[str, object] = {}
+
+
+def make_extensions(model, state) -> list:
+    """The runtime extensions of the scene's active effects, built once and shared by solvers."""
+    return [EXTENSIONS[n](model, state) for n in model.plan.names if n in EXTENSIONS]
+
+
+def make_solver(model, state, scheme: str | None = None, extensions=None):
     scheme = scheme or model.scene.solver.scheme
+    ext = make_extensions(model, state) if extensions is None else extensions
     if scheme == "explicit":
-        return ExplicitSolver(model, state)
+        return ExplicitSolver(model, state, ext)
     if scheme == "semi_implicit":
-        return SemiImplicitSolver(model, state)
+        return SemiImplicitSolver(model, state, ext)
     raise ValueError(f"unknown scheme {scheme!r}")
