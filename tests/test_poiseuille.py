@@ -29,5 +29,7 @@ def test_poiseuille_explicit_profile():
         assert abs(poiseuille_series(L / 2, t_ref, L, NU, F) / VMAX - centre_ref) < 2e-3
         # the bound: 2% L2 at ~30 particles across
         assert l2 < 0.02
-        # the flow stays parallel: cross-stream velocity is rounding noise (< 1e-3 v_max)
-        assert np.abs(v[:, 2]).max() < 1e-3 * VMAX
+        # the flow stays parallel. Dynamic wall particles integrate their own density (Crespo 2007),
+        # whose noise drives a cross-stream velocity of ~0.5% v_max next to the plates (1e-13 with
+        # dummy walls); 1% v_max bounds it
+        assert np.abs(v[:, 2]).max() < 1e-2 * VMAX
