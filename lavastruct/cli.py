@@ -1,4 +1,4 @@
-"""Command line: ``lavastruct run|validate|schema``.
+"""Command line: ``lavastruct run|validate|report|schema``.
 
 Every user mistake (bad scene, missing file, bad override) prints one message naming the
 key or file and what was expected, exits with code 2, and writes nothing.
@@ -109,6 +109,39 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from .report import make_report
+
+    normal = None
+    if args.normal:
+        try:
+            normal = [float(v) for v in args.normal.split(",")]
+            assert len(normal) == 3
+        except (ValueError, AssertionError):
+            raise LavastructError(f"--normal: expected three numbers nx,ny,nz, got {args.normal!r}") from None
+    times = None
+    if args.times:
+        try:
+            times = [float(v) for v in args.times.split(",")]
+        except ValueError:
+            raise LavastructError(f"--times: expected numbers t1,t2,... [s], got {args.times!r}") from None
+    rep = make_report(args.run, out=args.out, times=times, normal=normal, figures=not args.no_figures,
+                      color_by=args.color_by, progress=False if args.no_progress else None)
+    wall = (rep.summary or {}).get("wall")
+    if wall and wall.get("peak_resultant"):
+        pk = wall["peak_resultant"]
+        h = pk["height_of_application"]
+        log.info("wall of %d tiles: peak resultant %.4g N (normal %.4g N) at t = %.4g s, applied %s above the base",
+                 len(wall["tiles"]), pk["magnitude"], pk["normal"], pk["t"], "n/a" if h is None else f"{h:.4g} m")
+        moved = {k: v for k, v in wall["moved"].items() if v}
+        log.info("tiles moved: %s", ", ".join(f"{k}: {' '.join(v)}" for k, v in moved.items()) if moved else "none")
+    if rep.figures_skipped:
+        log.warning("figures skipped: %s", rep.figures_skipped)
+    for f in rep.files:
+        print(f)
+    return 0
+
+
 def cmd_schema(args) -> int:
     from .scene.loader import schema_rows
 
@@ -134,6 +167,16 @@ def main(argv=None) -> int:
             q.add_argument("-v", "--verbose", action="store_true")
         else:
             q.add_argument("--json", action="store_true", help="machine-readable output")
+    q = sub.add_parser("report", help="structural load report from a stored run (loads.csv, summary.json, PNGs)")
+    q.add_argument("run", help="run directory (or its result.h5)")
+    q.add_argument("--out", help="output directory (default: beside the run)")
+    q.add_argument("--times", metavar="T1,T2,...", help="output times [s] for the flow view (default: first, peak, last)")
+    q.add_argument("--normal", metavar="NX,NY,NZ", help="wall normal (default: the scene's, else the mean force direction)")
+    q.add_argument("--color-by", choices=("force", "pressure"), default="force",
+                   help="wall front view: normal force or force / tile area")
+    q.add_argument("--no-figures", action="store_true", help="tables only")
+    q.add_argument("--no-progress", action="store_true", help="no progress bar")
+    q.set_defaults(fn=cmd_report)
     q = sub.add_parser("schema", help="print the scene key reference (markdown)")
     q.set_defaults(fn=cmd_schema)
     args = p.parse_args(argv)

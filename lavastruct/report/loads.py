@@ -1,0 +1,608 @@
+"""Structural loads from a stored run: read ``result.h5``, build the per-tile table and the summary.
+
+Reads only what the run stored (README "Output layout"); never re-simulates. Every name this
+module reads from the file is in the constants below, so a renamed field is a one-line change.
+Optional datasets may be absent: the reader falls back (documented per field) and says so in
+``Loads.notes``.
+
+Conventions
+- ``n`` is the wall normal (unit, horizontal): an option, else the scene's, else the direction of
+  the time-summed horizontal force on the tiles, else the thinnest horizontal axis of the tiles.
+  The normal force of a tile is ``F . n``.
+- The wall base line runs along ``a = up x n`` through the lowest tile bottom, in the tiles' mean
+  mid-plane. A push along ``+n`` at height ``z`` above it gives a positive moment ``F z``; the
+  height of application of the resultant is ``M_base / F_n``.
+- A tile's moment (csv ``Mx, My, Mz``) is the torque about its ``base_point`` (``torque_base``);
+  its overturning moment is the component along its ``base_axis``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import LavastructError
+
+# ---- names in result.h5 (one place to adapt) --------------------------------------------------
+RESULT_FILE = "result.h5"
+FORMAT = "lavastruct-run"
+ROOT_SCENE = "scene"                       # root attr, JSON of the resolved scene
+BODIES = "bodies"                          # group; attr NAMES lists the bodies in order
+NAMES = "names"
+A_KIND, A_MODE, A_MASS, A_COM0 = "kind", "mode", "mass", "com0"
+A_HALF, A_BOUNDS = "half_extents", "bounds"
+A_BASE_POINT, A_BASE_AXIS = "base_point", "base_axis"
+D_T, D_FORCE = "t", "force"                # required per body
+D_TORQUE_COM, D_TORQUE_BASE = "torque_com", "torque_base"
+D_P_MAX, D_IMPULSE, D_POSE, D_STATUS = "p_max", "impulse", "pose", "status"
+D_PARTICLE_INDEX, D_X_LOCAL = "particle_index", "x_local"
+FRAMES = "frames"
+F_X, F_V, F_ACTIVE, F_BODY_P = "x", "v", "active", "body_p"
+F_TEMPERATURE = ("T", "temperature")       # first present wins
+WALL_NORMAL_ATTR = "wall_normal"           # optional attr on /bodies or the root
+TILE_KIND = "tile"
+STATUS_NAMES = {0: "in_place", 1: "slid", 2: "toppled", 3: "released"}
+MOVED = ("slid", "toppled", "released")
+
+CSV_COLUMNS = ("t", "tile", "Fx", "Fy", "Fz", "Mx", "My", "Mz", "p_max", "impulse")
+CSV_UNITS = ("s", "", "N", "N", "N", "N m", "N m", "N m", "Pa", "N s")
+UP = np.array([0.0, 0.0, 1.0])
+
+
+class ReportError(LavastructError):
+    """The run cannot be reported on (missing file, not a lavastruct run, no bodies)."""
+
+
+@dataclass
+class Body:
+    name: str
+    kind: str
+    mode: str
+    mass: float | None
+    com0: np.ndarray                       # (3,) [m]
+    half_extents: np.ndarray | None        # (3,) [m], body frame
+    base_point: np.ndarray | None          # (3,) [m]
+    base_axis: np.ndarray | None           # (3,) unit
+    t: np.ndarray                          # (K,) [s]
+    force: np.ndarray                      # (K,3) [N]
+    torque_com: np.ndarray | None          # (K,3) [N m]
+    torque_base: np.ndarray | None         # (K,3) [N m]
+    p_max: np.ndarray | None               # (K,) [Pa]
+    impulse: np.ndarray | None             # (K,3) [N s]
+    pose: np.ndarray | None                # (K,7) pos + quat xyzw
+    status: np.ndarray | None              # (K,) int
+
+    @property
+    def is_tile(self) -> bool:
+        return self.kind == TILE_KIND
+
+    def com(self) -> np.ndarray:
+        """(K,3) COM position over time (pose, else com0)."""
+        if self.pose is not None:
+            return self.pose[:, :3]
+        return np.broadcast_to(self.com0, (len(self.t), 3))
+
+    def rotation0(self) -> np.ndarray:
+        return quat_to_matrix(self.pose[0, 3:7]) if self.pose is not None and len(self.pose) else np.eye(3)
+
+
+@dataclass
+class Run:
+    path: Path
+    attrs: dict
+    scene: dict
+    bodies: list[Body]
+    n_frames: int
+    notes: list[str] = field(default_factory=list)
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    x, y, z, w = (float(c) for c in q)
+    s = x * x + y * y + z * z + w * w
+    if s == 0.0:
+        return np.eye(3)
+    x, y, z, w = (c / math.sqrt(s) for c in (x, y, z, w))
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _attr(g, key, default=None):
+    if key not in g.attrs:
+        return default
+    v = g.attrs[key]
+    if isinstance(v, bytes):
+        v = v.decode()
+    return v
+
+
+def _vec(v) -> np.ndarray | None:
+    if v is None:
+        return None
+    if isinstance(v, str):
+        v = json.loads(v)
+    return np.asarray(v, dtype=np.float64).reshape(-1)
+
+
+def resolve_run_file(run) -> Path:
+    p = Path(run)
+    if p.is_dir():
+        f = p / RESULT_FILE
+        if not f.exists():
+            raise ReportError(f"{p}: no {RESULT_FILE} in this directory; not a lavastruct run")
+        return f
+    if not p.exists():
+        raise ReportError(f"{p}: no such run directory or file")
+    return p
+
+
+def read_run(run) -> Run:
+    """Open a run (directory or result.h5) and read every body's time series."""
+    import h5py
+
+    path = resolve_run_file(run)
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        raise ReportError(f"{path}: not an HDF5 file; not a lavastruct run") from None
+    with f:
+        fmt = _attr(f, "format")
+        if fmt != FORMAT:
+            raise ReportError(f"{path}: not a lavastruct run (root attribute 'format' is {fmt!r}, "
+                              f"expected {FORMAT!r})")
+        attrs = {k: _attr(f, k) for k in f.attrs}
+        try:
+            scene = json.loads(attrs.get(ROOT_SCENE) or "{}")
+        except (TypeError, ValueError):
+            scene = {}
+        n_frames = len(f[FRAMES]) if FRAMES in f else 0
+        if BODIES not in f:
+            raise ReportError(f"{path}: the run has no wall or bodies (no /{BODIES} group): nothing to report "
+                              f"(a scene needs bodies or wall tiles for a load report)")
+        grp = f[BODIES]
+        names_attr = _attr(grp, NAMES)
+        names = json.loads(names_attr) if isinstance(names_attr, str) else (
+            [str(n) for n in names_attr] if names_attr is not None else sorted(grp.keys()))
+        if not names:
+            raise ReportError(f"{path}: the run has no wall or bodies (/{BODIES} lists none): nothing to report")
+        notes: list[str] = []
+        bodies = [_read_body(path, grp, str(n), notes) for n in names]
+        extra_normal = _attr(grp, WALL_NORMAL_ATTR, _attr(f, WALL_NORMAL_ATTR))
+        if extra_normal is not None:
+            attrs[WALL_NORMAL_ATTR] = extra_normal
+    return Run(path=path, attrs=attrs, scene=scene, bodies=bodies, n_frames=n_frames, notes=notes)
+
+
+def _read_body(path, grp, name: str, notes: list[str]) -> Body:
+    if name not in grp:
+        raise ReportError(f"{path}: /{BODIES} lists body {name!r} but has no group /{BODIES}/{name}")
+    g = grp[name]
+    for req in (D_T, D_FORCE):
+        if req not in g:
+            raise ReportError(f"{path}: /{BODIES}/{name} has no '{req}' dataset (needed for the load report)")
+
+    def ds(key, shape_tail=()):
+        if key not in g:
+            return None
+        a = np.asarray(g[key][()], dtype=np.float64)
+        return a.reshape((-1,) + shape_tail) if a.size else np.zeros((0,) + shape_tail)
+
+    t = ds(D_T)
+    K = len(t)
+    force = ds(D_FORCE, (3,))
+    if len(force) != K:
+        raise ReportError(f"{path}: /{BODIES}/{name}/{D_FORCE} has {len(force)} rows, '{D_T}' has {K}")
+
+    def rows(a, key):
+        if a is not None and len(a) != K:
+            notes.append(f"{name}: '{key}' has {len(a)} rows, not {K}; ignored")
+            return None
+        return a
+
+    com0 = _vec(_attr(g, A_COM0))
+    half = _vec(_attr(g, A_HALF))
+    bounds = _vec(_attr(g, A_BOUNDS))
+    if half is None and bounds is not None and bounds.size == 6:
+        lo, hi = bounds[:3], bounds[3:]
+        half = 0.5 * np.abs(hi - lo)
+        if com0 is None:
+            com0 = 0.5 * (lo + hi)
+    pose = rows(ds(D_POSE, (7,)), D_POSE)
+    if com0 is None:
+        com0 = pose[0, :3].copy() if pose is not None and K else np.zeros(3)
+        notes.append(f"{name}: no '{A_COM0}' attribute; using the first pose")
+    axis = _vec(_attr(g, A_BASE_AXIS))
+    if axis is not None and np.linalg.norm(axis) > 0:
+        axis = axis / np.linalg.norm(axis)
+    status = None
+    if D_STATUS in g:
+        status = np.asarray(g[D_STATUS][()]).astype(np.int64).reshape(-1)
+        status = rows(status, D_STATUS)
+    mass = _attr(g, A_MASS)
+    return Body(name=name, kind=str(_attr(g, A_KIND, TILE_KIND)), mode=str(_attr(g, A_MODE, "")),
+                mass=None if mass is None else float(mass), com0=com0, half_extents=half,
+                base_point=_vec(_attr(g, A_BASE_POINT)), base_axis=axis, t=t, force=force,
+                torque_com=rows(ds(D_TORQUE_COM, (3,)), D_TORQUE_COM),
+                torque_base=rows(ds(D_TORQUE_BASE, (3,)), D_TORQUE_BASE),
+                p_max=rows(ds(D_P_MAX), D_P_MAX), impulse=rows(ds(D_IMPULSE, (3,)), D_IMPULSE),
+                pose=pose, status=status)
+
+
+# ---- derived quantities -------------------------------------------------------------------------
+
+def _unit_horizontal(v) -> np.ndarray | None:
+    v = np.asarray(v, dtype=np.float64).reshape(3)
+    v = v - v.dot(UP) * UP
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-12 else None
+
+
+def _scene_wall_normal(scene: dict):
+    """The wall normal if the scene names one (``report.wall_normal`` or ``wall.normal``)."""
+    for sec, key in (("report", "wall_normal"), ("wall", "normal")):
+        v = scene.get(sec, {}) if isinstance(scene.get(sec), dict) else {}
+        if key in v:
+            return v[key]
+    return None
+
+
+def wall_normal(run: Run, override=None) -> tuple[np.ndarray, str]:
+    tiles = [b for b in run.bodies if b.is_tile] or run.bodies
+    for src, v in (("option", override), ("run file", run.attrs.get(WALL_NORMAL_ATTR)),
+                   ("scene", _scene_wall_normal(run.scene))):
+        if v is not None:
+            n = _unit_horizontal(_vec(v))
+            if n is None:
+                raise ReportError(f"{run.path}: wall normal from {src} {list(_vec(v))} has no horizontal part")
+            return n, src
+    total = sum(b.force.sum(axis=0) for b in tiles)
+    n = _unit_horizontal(total)
+    if n is not None and np.linalg.norm(total) > 0:
+        return n, "mean force direction"
+    b = next((b for b in tiles if b.half_extents is not None), None)
+    if b is not None:
+        R = b.rotation0()
+        axes = [(b.half_extents[i], _unit_horizontal(R[:, i])) for i in range(3)]
+        axes = [(h, a) for h, a in axes if a is not None]
+        if axes:
+            return min(axes, key=lambda p: p[0])[1], "thinnest tile axis (no load recorded)"
+    return np.array([1.0, 0.0, 0.0]), "default +x (no load recorded, no tile geometry)"
+
+
+def vertical_half(b: Body) -> float:
+    """Half height of a body's box at its first pose (0 if unknown)."""
+    if b.half_extents is None:
+        return 0.0
+    R = b.rotation0()
+    return float(np.abs(R.T @ UP) @ b.half_extents)
+
+
+def half_along(b: Body, d) -> float:
+    if b.half_extents is None:
+        return 0.0
+    return float(np.abs(b.rotation0().T @ np.asarray(d)) @ b.half_extents)
+
+
+def body_base(b: Body, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+    """(base_point, base_axis, source): the stored line, else the tile's downstream bottom edge."""
+    a_default = np.cross(UP, n)
+    if b.base_point is not None and b.base_axis is not None:
+        return b.base_point, b.base_axis, "run file"
+    bp = b.com0 - vertical_half(b) * UP + half_along(b, n) * n
+    return (b.base_point if b.base_point is not None else bp,
+            b.base_axis if b.base_axis is not None else a_default, "downstream bottom edge")
+
+
+def body_moment_base(b: Body, n: np.ndarray) -> np.ndarray:
+    """(K,3) torque about the body's base point: stored, else from torque_com and force."""
+    if b.torque_base is not None:
+        return b.torque_base
+    bp, _, _ = body_base(b, n)
+    tc = b.torque_com if b.torque_com is not None else np.zeros_like(b.force)
+    return tc + np.cross(b.com() - bp, b.force)
+
+
+def body_impulse(b: Body) -> tuple[np.ndarray, bool]:
+    """(K,3) accumulated impulse: stored (every step), else trapezoid over output times."""
+    if b.impulse is not None:
+        return b.impulse, True
+    J = np.zeros_like(b.force)
+    if len(b.t) > 1:
+        dt = np.diff(b.t)[:, None]
+        J[1:] = np.cumsum(0.5 * (b.force[1:] + b.force[:-1]) * dt, axis=0)
+    return J, False
+
+
+def body_status(b: Body) -> np.ndarray | None:
+    return b.status
+
+
+@dataclass
+class WallSeries:
+    t: np.ndarray            # (K,)
+    force: np.ndarray        # (K,3) sum over tiles
+    normal: np.ndarray       # (K,) F . n
+    moment_base: np.ndarray  # (K,) about the wall base line (a = up x n)
+    height: np.ndarray       # (K,) M_base / F_n above the base (nan where F_n = 0)
+    base_z: float
+    base_point: np.ndarray
+    axis: np.ndarray
+    tiles: list[str]
+
+
+def common_times(bodies: list[Body]) -> np.ndarray:
+    t = np.round(bodies[0].t, 12)
+    for b in bodies[1:]:
+        t = np.intersect1d(t, np.round(b.t, 12))
+    return t
+
+
+def wall_series(run: Run, n: np.ndarray) -> WallSeries | None:
+    tiles = [b for b in run.bodies if b.is_tile]
+    if not tiles:
+        return None
+    t = common_times(tiles)
+    a = np.cross(UP, n)
+    base_z = min(float(b.com0[2]) - vertical_half(b) for b in tiles)
+    mid = np.mean([b.com0 for b in tiles], axis=0)
+    b0 = np.array([mid[0], mid[1], base_z])
+    F = np.zeros((len(t), 3))
+    M = np.zeros(len(t))
+    for b in tiles:
+        idx = np.nonzero(np.isin(np.round(b.t, 12), t))[0]
+        f = b.force[idx]
+        tc = b.torque_com[idx] if b.torque_com is not None else np.zeros_like(f)
+        F += f
+        M += (np.cross(b.com()[idx] - b0, f) + tc) @ a
+    Fn = F @ n
+    scale = max(float(np.max(np.abs(Fn))) if len(Fn) else 0.0, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H = np.where(np.abs(Fn) > 1e-9 * scale, M / np.where(Fn == 0, 1.0, Fn), np.nan) if scale > 0 \
+            else np.full(len(t), np.nan)
+    return WallSeries(t=t, force=F, normal=Fn, moment_base=M, height=H, base_z=base_z, base_point=b0, axis=a,
+                      tiles=[b.name for b in tiles])
+
+
+# ---- outputs ------------------------------------------------------------------------------------
+
+def _num(v) -> str:
+    v = float(v)
+    if not math.isfinite(v):
+        return "nan"
+    return format(v, ".10g") if v != 0 else "0"
+
+
+def loads_rows(run: Run, n: np.ndarray):
+    """Rows of loads.csv, time-major then in the run's body order."""
+    per = []
+    for b in run.bodies:
+        M = body_moment_base(b, n)
+        J, _ = body_impulse(b)
+        pm = b.p_max if b.p_max is not None else np.full(len(b.t), np.nan)
+        per.append((b, M, np.linalg.norm(J, axis=1), pm))
+    keys = []
+    for i, (b, *_rest) in enumerate(per):
+        keys += [(round(float(b.t[k]), 12), i, k) for k in range(len(b.t))]
+    keys.sort()
+    for _, i, k in keys:
+        b, M, Jm, pm = per[i]
+        yield (b.t[k], b.name, *b.force[k], *M[k], pm[k], Jm[k])
+
+
+def write_csv(run: Run, n: np.ndarray, path: Path) -> int:
+    lines = [",".join(CSV_COLUMNS)]
+    for r in loads_rows(run, n):
+        lines.append(",".join([_num(r[0]), r[1]] + [_num(v) for v in r[2:]]))
+    _write_text(path, "\n".join(lines) + "\n")
+    return len(lines) - 1
+
+
+def _clean(o):
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _clean(o.tolist())
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        v = float(o)
+        return float(format(v, ".10g")) if math.isfinite(v) else None
+    return o
+
+
+def _peak(t, values):
+    """(t, value) at the largest |value| (first one on ties); (None, 0) for an empty series."""
+    if len(values) == 0:
+        return None, 0.0
+    k = int(np.argmax(np.abs(values)))
+    return float(t[k]), float(values[k])
+
+
+def body_summary(b: Body, n: np.ndarray) -> dict:
+    mag = np.linalg.norm(b.force, axis=1)
+    Fn = b.force @ n
+    tk, _ = _peak(b.t, mag)
+    k = int(np.argmax(mag)) if len(mag) else None
+    tn, fn = _peak(b.t, Fn)
+    bp, axis, base_src = body_base(b, n)
+    Mo = body_moment_base(b, n) @ axis
+    tm, mo = _peak(b.t, Mo)
+    J, stored = body_impulse(b)
+    Jl = J[-1] if len(J) else np.zeros(3)
+    out = dict(kind=b.kind, mode=b.mode,
+               peak_force=dict(t=tk, magnitude=float(mag[k]) if k is not None else 0.0,
+                               vector=b.force[k] if k is not None else [0.0, 0.0, 0.0]),
+               peak_normal_force=dict(t=tn, value=fn),
+               mean_normal_force=float(Fn.mean()) if len(Fn) else 0.0,
+               impulse=dict(vector=Jl, magnitude=float(np.linalg.norm(Jl)), normal=float(Jl @ n),
+                            source="run (every step)" if stored else "integrated over output times"),
+               max_overturning_moment=dict(t=tm, value=mo, base_point=bp, base_axis=axis, base_source=base_src))
+    if b.p_max is not None:
+        tp, pv = _peak(b.t, b.p_max)
+        out["p_max"] = dict(t=tp, value=pv)
+    else:
+        out["p_max"] = None
+    st = body_status(b)
+    if st is not None and len(st):
+        reached = sorted({int(s) for s in st if int(s) != 0})
+        moved_k = np.nonzero(st != 0)[0]
+        out["status"] = STATUS_NAMES.get(int(st[-1]), str(int(st[-1])))
+        out["moved"] = [STATUS_NAMES.get(s, str(s)) for s in reached]
+        out["moved_at"] = float(b.t[moved_k[0]]) if len(moved_k) else None
+    else:
+        out["status"], out["moved"], out["moved_at"] = None, [], None
+    if b.half_extents is not None:
+        out["front_area"] = 4.0 * half_along(b, np.cross(n, UP)) * vertical_half(b)
+    return out
+
+
+def _wall_at(ws: WallSeries, k: int) -> dict:
+    h = ws.height[k]
+    return dict(t=float(ws.t[k]), force=ws.force[k], magnitude=float(np.linalg.norm(ws.force[k])),
+                normal=float(ws.normal[k]), moment_base=float(ws.moment_base[k]),
+                height_of_application=h, height_of_application_z=h + ws.base_z if math.isfinite(h) else None)
+
+
+def summarize(run: Run, n: np.ndarray, n_source: str) -> dict:
+    ws = wall_series(run, n)
+    bodies = {b.name: body_summary(b, n) for b in run.bodies}
+    notes = list(run.notes)
+    for b in run.bodies:
+        if b.impulse is None:
+            notes.append(f"{b.name}: no '{D_IMPULSE}' dataset; impulse integrated over output times only")
+        if b.p_max is None:
+            notes.append(f"{b.name}: no '{D_P_MAX}' dataset; p_max not available")
+        if b.torque_base is None:
+            notes.append(f"{b.name}: no '{D_TORQUE_BASE}' dataset; moments computed from torque_com and force")
+    wall = None
+    if ws is not None:
+        moved = {m: [nm for nm in ws.tiles if m in bodies[nm]["moved"]] for m in MOVED}
+        wall = dict(tiles=ws.tiles, base_z=ws.base_z, base_point=ws.base_point, base_axis=ws.axis, moved=moved)
+        if len(ws.t):
+            mag = np.linalg.norm(ws.force, axis=1)
+            wall["peak_resultant"] = _wall_at(ws, int(np.argmax(mag)))
+            wall["peak_normal"] = _wall_at(ws, int(np.argmax(np.abs(ws.normal))))
+            wall["final"] = _wall_at(ws, len(ws.t) - 1)
+            tm, mo = _peak(ws.t, ws.moment_base)
+            wall["max_overturning_moment"] = dict(t=tm, value=mo)
+        else:
+            wall["peak_resultant"] = wall["peak_normal"] = wall["final"] = None
+            wall["max_overturning_moment"] = dict(t=None, value=0.0)
+        J = sum(np.asarray(bodies[nm]["impulse"]["vector"], dtype=np.float64) for nm in ws.tiles)
+        wall["impulse"] = dict(vector=J, normal=float(J @ n))
+    else:
+        notes.append("no wall tiles (kind 'tile') in the run; wall totals skipped")
+    times = sorted({float(x) for b in run.bodies for x in b.t})
+    out = dict(run=run.path.name, format_version=run.attrs.get("format_version"),
+               units=dict(t="s", force="N", moment="N m", pressure="Pa", impulse="N s", length="m"),
+               frames=len(times), t_start=times[0] if times else None, t_end=times[-1] if times else None,
+               wall_normal=n, wall_normal_source=n_source, wall=wall, bodies=bodies, notes=notes)
+    return _clean(out)
+
+
+def write_summary(summary: dict, path: Path):
+    _write_text(path, json.dumps(summary, indent=2) + "\n")
+
+
+def _write_text(path: Path, text: str):
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+# ---- frames (flow view, body pressure map) ------------------------------------------------------
+
+def frame_times(path: Path) -> list[tuple[str, float]]:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        if FRAMES not in f:
+            return []
+        return [(k, float(f[FRAMES][k].attrs.get("t", np.nan))) for k in sorted(f[FRAMES].keys())]
+
+
+def pick_frames(frames: list[tuple[str, float]], times) -> list[tuple[str, float]]:
+    """The frame nearest each requested time (deduplicated, in time order)."""
+    if not frames:
+        return []
+    ts = np.array([t for _, t in frames])
+    picked = sorted({int(np.argmin(np.abs(ts - float(t)))) for t in times})
+    return [frames[k] for k in picked]
+
+
+@dataclass
+class FlowFrame:
+    t: float
+    x: np.ndarray            # (N,3) active fluid particles
+    value: np.ndarray        # (N,) temperature [K] or speed [m/s]
+    quantity: str            # "temperature" or "speed"
+
+
+def read_flow_frame(path: Path, key: str, max_points: int = 200_000) -> FlowFrame:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        g = f[FRAMES][key]
+        if F_X not in g:
+            raise ReportError(f"{path}: /{FRAMES}/{key} has no '{F_X}' dataset")
+        x = g[F_X][()]
+        keep = g[F_ACTIVE][()] != 0 if F_ACTIVE in g else np.ones(len(x), bool)
+        temp = next((nm for nm in F_TEMPERATURE if nm in g), None)
+        if temp is not None:
+            val, q = g[temp][()].reshape(-1), "temperature"
+        elif F_V in g:
+            val, q = np.linalg.norm(g[F_V][()], axis=1), "speed"
+        else:
+            val, q = np.zeros(len(x)), "none"
+        t = float(g.attrs.get("t", np.nan))
+    x, val = x[keep], val[keep]
+    if len(x) > max_points:                     # deterministic thinning for very large runs
+        s = -(-len(x) // max_points)
+        x, val = x[::s], val[::s]
+    return FlowFrame(t=t, x=np.asarray(x, np.float64), value=np.asarray(val, np.float64), quantity=q)
+
+
+def body_pressure_peaks(path: Path, run: Run, progress=None) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+    """Per tile: (x0 (M,3) world particle positions at the first pose, peak pressure (M,) over all
+    frames). None if the run stores no per-frame body pressure."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        grp = f[BODIES]
+        idx, xl = {}, {}
+        offset = 0
+        for b in run.bodies:
+            g = grp[b.name]
+            if D_X_LOCAL not in g:
+                return None
+            xl[b.name] = g[D_X_LOCAL][()].reshape(-1, 3)
+            m = len(xl[b.name])
+            idx[b.name] = (g[D_PARTICLE_INDEX][()].reshape(-1).astype(np.int64) if D_PARTICLE_INDEX in g
+                           else np.arange(offset, offset + m))
+            offset += m
+        keys = sorted(f[FRAMES].keys()) if FRAMES in f else []
+        keys = [k for k in keys if F_BODY_P in f[FRAMES][k]]
+        if not keys:
+            return None
+        peak = {nm: np.full(len(v), -np.inf) for nm, v in idx.items()}
+        it = progress(keys, desc="body pressure", unit="frame") if progress else keys
+        for k in it:
+            p = f[FRAMES][k][F_BODY_P][()].reshape(-1)
+            for nm, ix in idx.items():
+                if len(ix) and ix.max() < len(p):
+                    peak[nm] = np.maximum(peak[nm], p[ix])
+    out = {}
+    for b in run.bodies:
+        R = b.rotation0()
+        pos = b.pose[0, :3] if b.pose is not None and len(b.pose) else b.com0
+        pk = peak[b.name]
+        pk = np.where(np.isfinite(pk), pk, 0.0)
+        out[b.name] = (xl[b.name] @ R.T + pos, pk)
+    return out
