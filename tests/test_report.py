@@ -71,15 +71,22 @@ def write_run(path: Path, cols=1, rows=4, W=1.0, tile_h=0.5, scale=(0.0, 0.5, 1.
                 F, zcp = tile_load(wt, z1, z2, wet_height)
                 names.append(f"tile_r{r}c{c}")
                 specs.append(dict(z1=z1, z2=z2, yc=y0 + wt / 2, wt=wt, F=F, zcp=zcp))
-        # body particles: each tile's upstream face, pressure rho g (H - z)
-        body_x, body_p0 = [], []
+        # body particles: each tile's upstream face (pressure rho g (H - z), normal -x) and its
+        # downstream face (dry, normal +x), one layer at depth dp/2
+        body_x, body_p0, body_n = [], [], []
         for sp in specs:
             yy = np.arange(sp["yc"] - sp["wt"] / 2, sp["yc"] + sp["wt"] / 2 - 1e-9, dp) + dp / 2
             zz = np.arange(sp["z1"], sp["z2"] - 1e-9, dp) + dp / 2
             Y, Zb = np.meshgrid(yy, zz, indexing="ij")
-            xl = np.stack([np.full(Y.size, -THICK / 2), Y.ravel() - sp["yc"], Zb.ravel() - (sp["z1"] + sp["z2"]) / 2], 1)
-            body_x.append(xl)
-            body_p0.append(RHO * G * np.clip(wet_height - Zb.ravel(), 0, None))
+            zc = (sp["z1"] + sp["z2"]) / 2
+            up = np.stack([np.full(Y.size, -THICK / 2), Y.ravel() - sp["yc"], Zb.ravel() - zc], 1)
+            down = up * np.array([-1.0, 1.0, 1.0])
+            body_x.append(np.concatenate([up, down]))
+            body_n.append(np.concatenate([np.tile([-1.0, 0, 0], (len(up), 1)), np.tile([1.0, 0, 0], (len(up), 1))]))
+            body_p0.append(np.concatenate([RHO * G * np.clip(wet_height - Zb.ravel(), 0, None), np.zeros(len(up))]))
+        p_all = np.concatenate(body_p0)
+        f_all = np.zeros((len(p_all), 3))
+        f_all[:, 0] = p_all * dp * dp          # midpoint rule: exact for the linear pressure
         if with_frames:
             fr = f.create_group("frames")
             for k in range(K):
@@ -93,7 +100,8 @@ def write_run(path: Path, cols=1, rows=4, W=1.0, tile_h=0.5, scale=(0.0, 0.5, 1.
                 if temperature:
                     g["T"] = (1100.0 + 100.0 * (wet_height - x[:, 2]) + 50.0 * k).astype(np.float32)
                 if optional:
-                    g["body_p"] = (np.concatenate(body_p0) * s[k]).astype(np.float32)
+                    g["body_p"] = (p_all * s[k]).astype(np.float32)
+                    g["body_force"] = (f_all * s[k]).astype(np.float32)
         if not bodies:
             return t, specs
         bg = f.create_group("bodies")
@@ -121,7 +129,9 @@ def write_run(path: Path, cols=1, rows=4, W=1.0, tile_h=0.5, scale=(0.0, 0.5, 1.
                 g["impulse"] = J
                 g["status"] = np.zeros(K, np.int32) if status is None or i not in status else status[i]
                 g["particle_index"] = np.arange(offset, offset + len(body_x[i]))
-                g["x_local"] = body_x[i]
+                g["x_local"] = body_x[i].astype(np.float32)
+                g["normal_local"] = body_n[i].astype(np.float32)
+                g["depth"] = np.full(len(body_x[i]), dp / 2, np.float32)
             pose = np.zeros((K, 7))
             pose[:, :3] = com0
             pose[:, 6] = 1.0
@@ -196,6 +206,13 @@ def test_tile_forces_sum_to_wall_total(tmp_path):
         assert len(sel) == 12
         tot = np.array([[float(x[c]) for c in ("Fx", "Fy", "Fz")] for x in sel]).sum(axis=0)
         assert tot == pytest.approx(ws.force[k], rel=1e-9, abs=1e-6)
+    # the per-particle forces of every frame (float32) add up to the body forces: rel. 1e-6
+    chk = json.loads((run / "summary.json").read_text())["checks"]["particle_force_sum"]
+    assert chk["compared"] == 12 * 4 and chk["max_rel_diff"] < 1e-6
+    pf = L.frame_particle_forces(run / "result.h5", r)
+    for (t, sums), k in zip(pf, range(len(ws.t))):
+        assert t == pytest.approx(ws.t[k])
+        assert sum(sums.values()) == pytest.approx(ws.force[k], rel=1e-6, abs=1e-3)
     # and to rho g W H^2 / 2 times the frame's scale
     assert ws.normal == pytest.approx(RHO * G * 1.5 * H_FLUID**2 / 2 * np.array([0.0, 0.3, 1.2, 0.8]), rel=1e-9)
     assert ws.height[1:] == pytest.approx(H_FLUID / 3, rel=1e-9)
@@ -312,6 +329,12 @@ def test_figures_are_png_and_non_empty(tmp_path):
         b = (run / nm).read_bytes()
         assert b[:8] == b"\x89PNG\r\n\x1a\n" and len(b) > 10_000, nm
     assert rep.figures_skipped is None
+    # the pressure map keeps the wetted face (normal against n) of each tile: 10 x 10 particles of 0.05 m
+    r = L.read_run(run)
+    pm = L.body_pressure_peaks(r.path, r, np.array([1.0, 0.0, 0.0]))
+    x, pk = pm["tile_r0c0"]
+    assert len(x) == 100 and np.allclose(x[:, 0], X_FACE - THICK / 2)
+    assert pk.max() == pytest.approx(RHO * G * (H_FLUID - 0.025), rel=1e-6)
 
 
 def test_figures_skipped_without_matplotlib(tmp_path, monkeypatch):

@@ -75,7 +75,7 @@ def make_report(run, out=None, times=None, normal=None, figures: bool = True, co
     out_dir.mkdir(parents=True, exist_ok=True)
     stages.next("tables")
     rep.rows = L.write_csv(r, n, out_dir / "loads.csv")
-    summary = L.summarize(r, n, n_src)
+    summary = L.summarize(r, n, n_src, L.frame_particle_forces(run_file, r, bar))
     L.write_summary(summary, out_dir / "summary.json")
     rep.files += [out_dir / "loads.csv", out_dir / "summary.json"]
     rep.summary = summary
@@ -98,7 +98,7 @@ def _figures(F, r: L.Run, n, summary, out_dir: Path, times, color_by, bar) -> li
     p = out_dir / "forces.png"
     F.forces_figure(r, n, ws, p)
     files.append(p)
-    pmap = L.body_pressure_peaks(r.path, r, bar)
+    pmap = L.body_pressure_peaks(r.path, r, n, bar)
     p = out_dir / "wall_front.png"
     F.wall_front_figure(r, n, summary, p, color_by=color_by, pressure_map=pmap)
     files.append(p)

@@ -40,8 +40,10 @@ D_T, D_FORCE = "t", "force"                # required per body
 D_TORQUE_COM, D_TORQUE_BASE = "torque_com", "torque_base"
 D_P_MAX, D_IMPULSE, D_POSE, D_STATUS = "p_max", "impulse", "pose", "status"
 D_PARTICLE_INDEX, D_X_LOCAL = "particle_index", "x_local"
+D_NORMAL_LOCAL, D_DEPTH = "normal_local", "depth"
+A_FIRST_PARTICLE, A_N_PARTICLES = "first_particle", "n_particles"
 FRAMES = "frames"
-F_X, F_V, F_ACTIVE, F_BODY_P = "x", "v", "active", "body_p"
+F_X, F_V, F_ACTIVE, F_BODY_P, F_BODY_FORCE = "x", "v", "active", "body_p", "body_force"
 F_TEMPERATURE = ("T", "temperature")       # first present wins
 WALL_NORMAL_ATTR = "wall_normal"           # optional attr on /bodies or the root
 TILE_KIND = "tile"
@@ -469,7 +471,31 @@ def _wall_at(ws: WallSeries, k: int) -> dict:
                 height_of_application=h, height_of_application_z=h + ws.base_z if math.isfinite(h) else None)
 
 
-def summarize(run: Run, n: np.ndarray, n_source: str) -> dict:
+def particle_force_check(run: Run, frames) -> dict | None:
+    """Compare each body's force row with the sum of its particles' forces in the frame of the same
+    time (``frame_particle_forces``): the largest difference relative to the largest |force|."""
+    if not frames:
+        return None
+    by = {b.name: b for b in run.bodies}
+    scale = max([float(np.max(np.linalg.norm(b.force, axis=1))) for b in run.bodies if len(b.t)] + [0.0])
+    worst, used = 0.0, 0
+    for t, sums in frames:
+        for nm, fs in sums.items():
+            b = by[nm]
+            if not len(b.t):
+                continue
+            k = int(np.argmin(np.abs(b.t - t)))
+            if abs(b.t[k] - t) > 1e-9 * max(1.0, abs(t)):
+                continue
+            worst = max(worst, float(np.linalg.norm(fs - b.force[k])))
+            used += 1
+    if not used:
+        return None
+    return dict(frames=len(frames), compared=used, max_abs_diff=worst,
+                max_rel_diff=worst / scale if scale > 0 else (0.0 if worst == 0 else None))
+
+
+def summarize(run: Run, n: np.ndarray, n_source: str, particle_frames=None) -> dict:
     ws = wall_series(run, n)
     bodies = {b.name: body_summary(b, n) for b in run.bodies}
     notes = list(run.notes)
@@ -502,7 +528,8 @@ def summarize(run: Run, n: np.ndarray, n_source: str) -> dict:
     out = dict(run=run.path.name, format_version=run.attrs.get("format_version"),
                units=dict(t="s", force="N", moment="N m", pressure="Pa", impulse="N s", length="m"),
                frames=len(times), t_start=times[0] if times else None, t_end=times[-1] if times else None,
-               wall_normal=n, wall_normal_source=n_source, wall=wall, bodies=bodies, notes=notes)
+               wall_normal=n, wall_normal_source=n_source, wall=wall, bodies=bodies,
+               checks=dict(particle_force_sum=particle_force_check(run, particle_frames)), notes=notes)
     return _clean(out)
 
 
@@ -569,40 +596,82 @@ def read_flow_frame(path: Path, key: str, max_points: int = 200_000) -> FlowFram
     return FlowFrame(t=t, x=np.asarray(x, np.float64), value=np.asarray(val, np.float64), quantity=q)
 
 
-def body_pressure_peaks(path: Path, run: Run, progress=None) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
-    """Per tile: (x0 (M,3) world particle positions at the first pose, peak pressure (M,) over all
-    frames). None if the run stores no per-frame body pressure."""
+def _body_particles(f, run: Run):
+    """Per body: rows in the per-frame body arrays, and the body-frame positions, normals, depths
+    (None where not stored)."""
+    grp = f[BODIES]
+    out, offset = {}, 0
+    for b in run.bodies:
+        g = grp[b.name]
+        xl = g[D_X_LOCAL][()].reshape(-1, 3) if D_X_LOCAL in g else None
+        m = len(xl) if xl is not None else int(_attr(g, A_N_PARTICLES, 0) or 0)
+        if D_PARTICLE_INDEX in g:
+            ix = g[D_PARTICLE_INDEX][()].reshape(-1).astype(np.int64)
+        else:
+            first = _attr(g, A_FIRST_PARTICLE)
+            ix = np.arange(int(first), int(first) + m) if first is not None else np.arange(offset, offset + m)
+        offset += len(ix)
+        out[b.name] = dict(index=ix, x_local=xl,
+                           normal=g[D_NORMAL_LOCAL][()].reshape(-1, 3) if D_NORMAL_LOCAL in g else None,
+                           depth=g[D_DEPTH][()].reshape(-1) if D_DEPTH in g else None)
+    return out
+
+
+def body_pressure_peaks(path: Path, run: Run, n: np.ndarray, progress=None):
+    """Per body: (x (M,3) world positions at the first pose, peak pressure (M,) over all frames) of
+    its surface particles facing the flow (outermost layer, outward normal . n < -0.5, where the run
+    stores depth and normal_local; else every particle). None if the run stores no body_p."""
     import h5py
 
     with h5py.File(path, "r") as f:
-        grp = f[BODIES]
-        idx, xl = {}, {}
-        offset = 0
-        for b in run.bodies:
-            g = grp[b.name]
-            if D_X_LOCAL not in g:
-                return None
-            xl[b.name] = g[D_X_LOCAL][()].reshape(-1, 3)
-            m = len(xl[b.name])
-            idx[b.name] = (g[D_PARTICLE_INDEX][()].reshape(-1).astype(np.int64) if D_PARTICLE_INDEX in g
-                           else np.arange(offset, offset + m))
-            offset += m
+        if BODIES not in f:
+            return None
+        parts = _body_particles(f, run)
+        if any(p["x_local"] is None for p in parts.values()):
+            return None
         keys = sorted(f[FRAMES].keys()) if FRAMES in f else []
         keys = [k for k in keys if F_BODY_P in f[FRAMES][k]]
         if not keys:
             return None
-        peak = {nm: np.full(len(v), -np.inf) for nm, v in idx.items()}
+        peak = {nm: np.full(len(p["index"]), -np.inf) for nm, p in parts.items()}
         it = progress(keys, desc="body pressure", unit="frame") if progress else keys
         for k in it:
-            p = f[FRAMES][k][F_BODY_P][()].reshape(-1)
-            for nm, ix in idx.items():
-                if len(ix) and ix.max() < len(p):
-                    peak[nm] = np.maximum(peak[nm], p[ix])
+            pr = f[FRAMES][k][F_BODY_P][()].reshape(-1)
+            for nm, p in parts.items():
+                ix = p["index"]
+                if len(ix) and ix.max() < len(pr):
+                    peak[nm] = np.maximum(peak[nm], pr[ix])
     out = {}
     for b in run.bodies:
+        p = parts[b.name]
         R = b.rotation0()
         pos = b.pose[0, :3] if b.pose is not None and len(b.pose) else b.com0
-        pk = peak[b.name]
-        pk = np.where(np.isfinite(pk), pk, 0.0)
-        out[b.name] = (xl[b.name] @ R.T + pos, pk)
+        keep = np.ones(len(p["index"]), bool)
+        if p["depth"] is not None and len(p["depth"]) == len(keep) and len(keep):
+            keep &= p["depth"] <= p["depth"].min() * 1.01 + 1e-9
+        if p["normal"] is not None and len(p["normal"]) == len(keep):
+            facing = (p["normal"] @ R.T) @ n < -0.5
+            if np.any(keep & facing):
+                keep &= facing
+        pk = np.where(np.isfinite(peak[b.name]), peak[b.name], 0.0)
+        out[b.name] = ((p["x_local"] @ R.T + pos)[keep], pk[keep])
+    return out
+
+
+def frame_particle_forces(path: Path, run: Run, progress=None) -> list[tuple[float, dict[str, np.ndarray]]]:
+    """Per frame that stores body_force: (t, {body: sum of its particles' fluid force (3,) [N]})."""
+    import h5py
+
+    out = []
+    with h5py.File(path, "r") as f:
+        if BODIES not in f or FRAMES not in f:
+            return out
+        parts = _body_particles(f, run)
+        keys = [k for k in sorted(f[FRAMES].keys()) if F_BODY_FORCE in f[FRAMES][k]]
+        it = progress(keys, desc="particle forces", unit="frame") if progress else keys
+        for k in it:
+            g = f[FRAMES][k]
+            fp = np.asarray(g[F_BODY_FORCE][()], dtype=np.float64).reshape(-1, 3)
+            out.append((float(g.attrs.get("t", np.nan)),
+                        {nm: fp[p["index"]].sum(axis=0) for nm, p in parts.items()}))
     return out
