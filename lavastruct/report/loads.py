@@ -371,36 +371,38 @@ def wall_series(run: Run, n: np.ndarray) -> WallSeries | None:
 
 # ---- outputs ------------------------------------------------------------------------------------
 
-def _num(v) -> str:
-    v = float(v)
-    if not math.isfinite(v):
-        return "nan"
-    return format(v, ".10g") if v != 0 else "0"
-
-
-def loads_rows(run: Run, n: np.ndarray):
-    """Rows of loads.csv, time-major then in the run's body order."""
-    per = []
-    for b in run.bodies:
+def load_table(run: Run, n: np.ndarray):
+    """loads.csv as arrays: t (R,), body index (R,) into run.bodies, values (R,8) = Fx, Fy, Fz,
+    Mx, My, Mz, p_max, |impulse|; time-major, then in the run's body order."""
+    ts, ids, vals = [], [], []
+    for i, b in enumerate(run.bodies):
         M = body_moment_base(b, n)
         J, _ = body_impulse(b)
         pm = b.p_max if b.p_max is not None else np.full(len(b.t), np.nan)
-        per.append((b, M, np.linalg.norm(J, axis=1), pm))
-    keys = []
-    for i, (b, *_rest) in enumerate(per):
-        keys += [(round(float(b.t[k]), 12), i, k) for k in range(len(b.t))]
-    keys.sort()
-    for _, i, k in keys:
-        b, M, Jm, pm = per[i]
-        yield (b.t[k], b.name, *b.force[k], *M[k], pm[k], Jm[k])
+        ts.append(b.t)
+        ids.append(np.full(len(b.t), i))
+        vals.append(np.column_stack([b.force, M, pm, np.linalg.norm(J, axis=1)]))
+    t, ids, vals = np.concatenate(ts), np.concatenate(ids), np.concatenate(vals)
+    order = np.lexsort((ids, np.round(t, 12)))
+    return t[order], ids[order], vals[order]
 
 
 def write_csv(run: Run, n: np.ndarray, path: Path) -> int:
-    lines = [",".join(CSV_COLUMNS)]
-    for r in loads_rows(run, n):
-        lines.append(",".join([_num(r[0]), r[1]] + [_num(v) for v in r[2:]]))
-    _write_text(path, "\n".join(lines) + "\n")
-    return len(lines) - 1
+    import csv
+    import io
+
+    t, ids, vals = load_table(run, n)
+    names = [b.name for b in run.bodies]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    fmt = ",".join(["%.10g"] * 8)
+    tt = (t + 0.0).tolist()                   # + 0.0: no "-0"
+    vv = (vals + 0.0).tolist()
+    for k in range(len(tt)):
+        w.writerow(["%.10g" % tt[k], names[ids[k]], *(fmt % tuple(vv[k])).split(",")])
+    _write_text(path, buf.getvalue())
+    return len(tt)
 
 
 def _clean(o):
