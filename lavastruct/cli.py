@@ -53,8 +53,8 @@ def cmd_validate(args) -> int:
     model, state = build(scene, args.device)
     plan = plan_effects(scene)
     s = scene.solver
-    from .solve.integrators import ExplicitSolver
-    solver = ExplicitSolver(model, state)
+    from .solve.integrators import ExplicitSolver, make_extensions
+    solver = ExplicitSolver(model, state, make_extensions(model, state))  # lava effects set mu and the thermal dt
     solver._begin()
     solver._rates(state.x, state.v, state.rho, state.p, 1, 1)
     solver._choose_dt(1)

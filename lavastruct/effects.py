@@ -75,6 +75,26 @@ EFFECTS: tuple[Effect, ...] = (
     Effect("noslip.morris1997", "Morris, Fox & Zhu 1997, sec. 3 (mirrored wall velocity)",
            ("x", "v", "v_wall"), ("v",), ("boundary_state",)),
     Effect("periodic", "minimum-image neighbour search", ("x",), ("x",), ("wrap_and_check",)),
+    # lava physics (lavastruct/lava/): temperature, heat transfer, temperature- and strain-rate-dependent viscosity
+    Effect("heat.temperature", "GPUSPH predictor-corrector applied to T (Zago et al. 2018)", ("dTdt",), ("T",),
+           ("heat_predict", "heat_correct"),
+           (FieldSpec("T", "float32", "K", "(N,)", "temperature (fluid and boundary particles)"),
+            FieldSpec("T_half", "float32", "K", "(N,)", "temperature at the half step n*"),
+            FieldSpec("dTdt", "float32", "K/s", "(N,)", "temperature rate"))),
+    Effect("heat.conduction_cleary_monaghan1999", "Cleary & Monaghan 1999, J. Comput. Phys. 148:227 (harmonic-mean conductivity form)",
+           ("x", "rho", "mass", "T"), ("dTdt",), ("heat_wall_temperature", "heat_conduction_cleary_monaghan1999")),
+    Effect("heat.cooling_radiation_convection",
+           "Stefan-Boltzmann radiation + Newton convection; surface area from the colour gradient (Brackbill, Kothe "
+           "& Zemach 1992, J. Comput. Phys. 100:335)",
+           ("x", "rho", "mass", "T"), ("dTdt",), ("heat_surface_cooling",),
+           (FieldSpec("surface_area", "float32", "m^2", "(N,)", "free-surface area of the particle (0 inside)"),)),
+    Effect("rheology.vft", "Vogel 1921, Fulcher 1925, Tammann & Hesse 1926; GPUSPH lava test (Zago et al.)",
+           ("T",), ("mu",), ("rheology_vft",)),
+    Effect("rheology.arrhenius", "Arrhenius form, e.g. Dragoni 1989, J. Volcanol. Geotherm. Res. 37:39",
+           ("T",), ("mu",), ("rheology_arrhenius",)),
+    Effect("rheology.papanastasiou1987", "Papanastasiou 1987, J. Rheol. 31:385 (regularised Bingham / Herschel-Bulkley)",
+           ("x", "v", "rho", "mass", "mu"), ("mu",), ("rheology_strain_rate", "rheology_papanastasiou1987"),
+           (FieldSpec("strain_rate", "float32", "1/s", "(N,)", "strain-rate norm sqrt(2 D:D)"),)),
 )
 
 _BY_NAME = {e.name: e for e in EFFECTS}
@@ -130,7 +150,25 @@ def plan_effects(scene) -> EffectPlan:
         names.append(f"noslip.{s.noslip}")
     if scene.domain.periodic:
         names.append("periodic")
+    names.extend(lava_effects(scene))
     disabled = set(scene.effects_disable)
     if "viscosity.morris1997" in disabled:
         disabled.add("viscosity.implicit_zago2018")
     return EffectPlan([_BY_NAME[n] for n in names if n not in disabled])
+
+
+def lava_effects(scene) -> list[str]:
+    """Effects of lava physics a scene activates: none for an isothermal Newtonian scene."""
+    h, v = scene.heat, scene.material.viscosity
+    out = []
+    if h.conduction != "none" or h.cooling != "none" or v.law in ("vft", "arrhenius"):
+        out.append("heat.temperature")
+    if h.conduction != "none":
+        out.append(f"heat.conduction_{h.conduction}")
+    if h.cooling != "none":
+        out.append(f"heat.cooling_{h.cooling}")
+    if v.law in ("vft", "arrhenius"):
+        out.append(f"rheology.{v.law}")
+    if v.yield_law != "none":
+        out.append("rheology.papanastasiou1987")
+    return out

@@ -34,7 +34,7 @@ def launched_kernels(scene, monkeypatch, steps=2):
 def test_isothermal_scene_has_no_thermal_field_or_kernel(monkeypatch):
     scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3}))
     plan = plan_effects(scene)
-    assert not any(n.startswith("heat") for n in plan.names)
+    assert not any(n.startswith(("heat", "rheology")) for n in plan.names)
     model, state, names = launched_kernels(scene, monkeypatch)
     fields = state.fields()
     assert not any(t in fields for t in THERMAL)
@@ -71,3 +71,27 @@ def test_disabled_effect_is_not_launched(monkeypatch):
     assert "density_diffusion.fourtakas2019" not in plan_effects(scene).names
     model, _, _ = launched_kernels(scene, monkeypatch, steps=1)
     assert model.params.diffusion == 0
+
+
+def test_thermal_scene_allocates_and_launches_heat(monkeypatch):
+    """A lava scene (VFT + conduction + cooling + yield stress) allocates T and launches the thermal
+    kernels, each declared by an active effect; a VFT-only scene has T but launches no heat kernel."""
+    lava = {"law": "vft", "nu_max": 46.45, "yield_law": "bingham", "yield_stress": 50.0}
+    scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3},
+                                    material={"density": 2350.0, "viscosity": lava},
+                                    heat={"conduction": "cleary_monaghan1999", "cooling": "radiation_convection"}))
+    plan = plan_effects(scene)
+    assert {"heat.temperature", "heat.conduction_cleary_monaghan1999", "heat.cooling_radiation_convection",
+            "rheology.vft", "rheology.papanastasiou1987"} <= set(plan.names)
+    model, state, names = launched_kernels(scene, monkeypatch)
+    assert {"T", "dTdt", "surface_area", "strain_rate"} <= set(state.fields())
+    assert {"heat_conduction_cleary_monaghan1999", "heat_surface_cooling", "heat_predict", "heat_correct",
+            "rheology_vft", "rheology_papanastasiou1987"} <= names
+    undeclared = {n for n in names if n not in set(plan.kernels) and n not in ("reset_dt_terms", "compute_dt")}
+    assert not undeclared, undeclared
+    scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3},
+                                    material={"density": 2350.0, "viscosity": {"law": "vft"}}))
+    _, state, names = launched_kernels(scene, monkeypatch)
+    assert "T" in state.fields() and "rheology_vft" in names
+    assert not any("heat" in n for n in names), names
+    assert "lavastruct.lava" in sys.modules

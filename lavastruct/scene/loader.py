@@ -180,6 +180,10 @@ def _semantic_checks(scene: S.Scene, scene_dir: Path, errors: list[str]) -> None
     mv = scene.material.viscosity
     if mv.law == "constant" and (mv.nu > 0) == (mv.mu > 0):
         errors.append("material.viscosity: give exactly one of nu (m^2/s) or mu (Pa s), > 0")
+    if mv.law == "arrhenius" and not (mv.mu_ref > 0 and mv.T_ref > 0):
+        errors.append("material.viscosity: the arrhenius law needs mu_ref (Pa s) > 0 and T_ref (K) > 0")
+    if mv.yield_law != "none" and not mv.yield_stress > 0:
+        errors.append(f"material.viscosity.yield_stress: yield_law {mv.yield_law!r} needs a yield stress > 0 (Pa)")
     if s.boundary_layers * s.dp < 2 * s.h_factor * s.dp * 0.99:
         errors.append(f"solver.boundary_layers: {s.boundary_layers} layers ({s.boundary_layers * s.dp:.4g} m) do not "
                       f"cover the kernel support 2h = {2 * s.h_factor * s.dp:.4g} m; use at least "

@@ -109,9 +109,28 @@ class SolverConfig:
 class ViscosityConfig:
     """Viscosity law (rheology)."""
 
-    law: str = param("constant", choices=("constant",), doc="rheology law")
+    law: str = param("constant", choices=("constant", "vft", "arrhenius"),
+                     doc="rheology law: constant; vft: log10(mu) = vft_A + vft_B / (T - vft_C) (Vogel-Fulcher-Tammann, "
+                         "GPUSPH lava test); arrhenius: mu = mu_ref exp(E_a / R (1/T - 1/T_ref)); the temperature laws "
+                         "need the temperature field (see [heat])")
     nu: float = param(0.0, unit="m^2/s", doc="kinematic viscosity (constant law); give nu or mu", ge=0)
     mu: float = param(0.0, unit="Pa s", doc="dynamic viscosity (constant law); give nu or mu", ge=0)
+    vft_A: float = param(-5.94, doc="VFT constant A (log10 of Pa s)")
+    vft_B: float = param(5500.0, unit="K", doc="VFT constant B")
+    vft_C: float = param(610.0, unit="K", doc="VFT constant C (the viscosity diverges at T = C; capped)", ge=0)
+    mu_ref: float = param(0.0, unit="Pa s", doc="Arrhenius viscosity at T_ref", ge=0)
+    T_ref: float = param(0.0, unit="K", doc="Arrhenius reference temperature", ge=0)
+    E_a: float = param(0.0, unit="J/mol", doc="Arrhenius activation energy", ge=0)
+    mu_max: float = param(0.0, unit="Pa s", doc="upper cap on the viscosity (0 = none); with nu_max the smaller applies", ge=0)
+    nu_max: float = param(0.0, unit="m^2/s", doc="upper cap on the kinematic viscosity, mu <= nu_max rho0 (0 = none; the "
+                                                  "source uses 46.45, 81.93 and 67258)", ge=0)
+    yield_law: str = param("none", choices=("none", "bingham", "herschel_bulkley"),
+                           doc="yield stress (Papanastasiou 1987 regularisation): mu_eff = mu_T gd^(n-1) + "
+                               "tau_y (1 - exp(-m gd)) / gd, gd the strain-rate norm, mu_T the law above "
+                               "(Herschel-Bulkley consistency in Pa s^n), then capped")
+    yield_stress: float = param(0.0, unit="Pa", doc="yield stress tau_y", ge=0)
+    flow_index: float = param(1.0, doc="Herschel-Bulkley index n (bingham: 1)", gt=0)
+    regularisation: float = param(100.0, unit="s", doc="Papanastasiou exponent m (mu_eff -> mu_T + tau_y m at rest)", gt=0)
 
 
 @dataclass(kw_only=True)
@@ -135,6 +154,7 @@ class FluidRegion:
     scale: float = param(1.0, doc="mesh scale factor", gt=0)
     translate: list[float] = param([0.0, 0.0, 0.0], unit="m", doc="mesh translation", length=3)
     velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s", doc="initial velocity", length=3)
+    temperature: float = param(0.0, unit="K", doc="initial temperature (0 = heat.T_fluid; thermal scenes only)", ge=0)
     hydrostatic: bool = param(True, doc="initialise density from the hydrostatic pressure below the region's top")
 
 
@@ -158,6 +178,89 @@ class BoundaryConfig:
     translate: list[float] = param([0.0, 0.0, 0.0], unit="m", doc="mesh translation", length=3)
     velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s",
                                   doc="wall velocity (tangential motion of a static surface, e.g. a Couette lid)", length=3)
+    temperature: float = param(0.0, unit="K", doc="initial (fixed: constant) temperature (0 = heat.T_ground; thermal scenes only)",
+                               ge=0)
+    thermal: str = param("fixed", choices=("fixed", "conducting"),
+                         doc="fixed: the solid keeps its temperature; conducting: it heats up with its own density, "
+                             "cp and k")
+    k: float = param(1.5, unit="W/(m K)", doc="thermal conductivity of the solid (0 = adiabatic)", ge=0)
+    cp: float = param(1000.0, unit="J/(kg K)", doc="specific heat of the solid (conducting)", gt=0)
+    density: float = param(2500.0, unit="kg/m^3", doc="density of the solid (conducting: heat capacity)", gt=0)
+
+
+@dataclass(kw_only=True)
+class HeatConfig:
+    """Heat transfer (temperature field T). Active when conduction or cooling is on, or the viscosity law depends on T;
+    an isothermal scene allocates no temperature."""
+
+    conduction: str = param("none", choices=("none", "cleary_monaghan1999"),
+                            doc="SPH conduction (Cleary & Monaghan 1999, harmonic-mean conductivity between materials)")
+    cooling: str = param("none", choices=("none", "radiation_convection"),
+                         doc="free-surface loss eps sigma (T^4 - T_air^4) + h_c (T - T_air) on particles detected as free "
+                             "surface (kernel-sum deficit), area from the colour gradient")
+    cp: float = param(1150.0, unit="J/(kg K)", doc="specific heat of the fluid", gt=0)
+    k: float = param(2.0, unit="W/(m K)", doc="thermal conductivity of the fluid", ge=0)
+    T_fluid: float = param(1323.0, unit="K", doc="initial fluid temperature (a region's temperature overrides it)", gt=0)
+    T_ground: float = param(300.0, unit="K", doc="temperature of solids (a boundary's temperature overrides it)", gt=0)
+    T_air: float = param(300.0, unit="K", doc="ambient air temperature", gt=0)
+    emissivity: float = param(0.95, doc="surface emissivity eps", ge=0, le=1)
+    h_c: float = param(10.0, unit="W/(m^2 K)", doc="convective heat-transfer coefficient to air", ge=0)
+    surface_threshold: float = param(0.99, doc="a particle whose kernel sum is below this fraction of the full lattice "
+                                               "value is free surface (flat lattice surface: first layer 0.789, "
+                                               "second 0.9965)", gt=0, le=1)
+
+
+@dataclass(kw_only=True)
+class BodyConfig:
+    """A rigid body simulated by Newton and two-way coupled with the fluid: a wall tile or a
+    floating object. Its surface is sampled with boundary particles in the body frame."""
+
+    name: str = param(doc="unique name (HDF5 group /bodies/<name>)")
+    type: str = param(choices=("box", "mesh"), doc="box (size) or a closed mesh (file)")
+    size: list[float] = param([], unit="m", doc="box: full extents (x, y, z) in the body frame", length=3)
+    file: str = param("", doc="mesh file (STL/OBJ/PLY), relative to the scene file or geometry/")
+    scale: float = param(1.0, doc="mesh scale factor", gt=0)
+    translate: list[float] = param([0.0, 0.0, 0.0], unit="m", doc="mesh: translation applied to its vertices "
+                                   "before the pose (box: ignored)", length=3)
+    position: list[float] = param([0.0, 0.0, 0.0], unit="m", doc="world position of the body frame origin (box: its "
+                                  "centre; mesh: the mesh's own origin after scale and translate)", length=3)
+    rotation: list[float] = param([0.0, 0.0, 0.0], unit="deg", doc="initial orientation, rotations about x, then y, "
+                                  "then z (extrinsic)", length=3)
+    density: float = param(0.0, unit="kg/m^3", doc="body density (mass, COM and inertia from the shape); give "
+                           "density or mass", ge=0)
+    mass: float = param(0.0, unit="kg", doc="body mass (density = mass / volume); give density or mass", ge=0)
+    friction: float = param(0.6, doc="Coulomb friction coefficient against the ground and other bodies", ge=0)
+    restitution: float = param(0.0, doc="restitution coefficient of rigid contacts", ge=0, le=1)
+    mode: str = param("free", choices=("fixed", "resting", "jointed", "free"),
+                      doc="fixed: kinematic, never moves (pure load measurement); resting: on the ground and its "
+                          "neighbours, may slide or topple; jointed: held by a fixed joint to the world that is "
+                          "released when the fluid force exceeds break_force; free: a floating object")
+    break_force: float = param(0.0, unit="N", doc="jointed: release when |fluid force| exceeds this (0 = never)", ge=0)
+    velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s", doc="initial COM velocity", length=3)
+    base_point: list[float] = param([], unit="m", doc="a point of the line about which the overturning moment is "
+                                    "taken (default: bottom centre of the body's initial bounding box)", length=3)
+    base_axis: list[float] = param([0.0, 1.0, 0.0], doc="direction of that line", length=3)
+
+
+@dataclass(kw_only=True)
+class CouplingConfig:
+    """Two-way coupling of the fluid with the rigid bodies (Newton, SolverXPBD). Staggered:
+    every fluid step the bodies receive the fluid force of the corrector stage, Newton advances
+    them by dt in `substeps` substeps, and the body particles are placed from the new poses."""
+
+    substeps: int = param(4, doc="Newton substeps per fluid step", gt=0)
+    iterations: int = param(10, doc="XPBD constraint iterations per substep", gt=0)
+    relaxation: float = param(1.0, doc="force under-relaxation w: applied = w F + (1 - w) applied_previous "
+                                       "(1 = none; < 1 damps light-body oscillations, see README)", gt=0, le=1)
+    static_shapes: bool = param(True, doc="give Newton static shapes matching the scene's plane, box and tank "
+                                          "boundaries (ground and walls for the bodies)")
+    ground_plane: bool = param(False, doc="also add a ground plane at ground_height")
+    ground_height: float = param(0.0, unit="m", doc="height of that ground plane")
+    ground_friction: float = param(0.6, doc="friction coefficient of those static shapes (Newton averages the two "
+                                            "coefficients of a contact)", ge=0)
+    slide_distance: float = param(0.0, unit="m", doc="status 'slid' once the COM moved this far horizontally "
+                                                      "(0 = dp/2)", ge=0)
+    topple_angle: float = param(10.0, unit="deg", doc="status 'toppled' once the body tilted by this angle", gt=0)
 
 
 @dataclass(kw_only=True)
@@ -182,5 +285,6 @@ class Scene:
     material: MaterialConfig = param(doc=MaterialConfig.__doc__)
     fluid: list[FluidRegion] = param(doc="fluid regions ([[fluid]] tables), at least one")
     boundary: list[BoundaryConfig] = param([], doc="static boundaries ([[boundary]] tables)")
+    heat: HeatConfig = section(HeatConfig)
     output: OutputConfig = section(OutputConfig)
     source: str = field(default="", metadata=dict(internal=True))

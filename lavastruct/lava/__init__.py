@@ -1,0 +1,16 @@
+"""Lava physics: temperature, heat transfer, cooling and temperature- / strain-rate-dependent viscosity.
+
+Imported only by :func:`lavastruct.solve.integrators.make_extensions` when a scene activates a
+``heat.*`` or ``rheology.*`` effect (see :func:`lavastruct.effects.lava_effects`); importing it
+registers the extensions. One module per published method:
+
+  rheology_vft.py                  Vogel-Fulcher-Tammann law (GPUSPH lava test constants)
+  rheology_arrhenius.py            Arrhenius law
+  yield_papanastasiou1987.py       Bingham / Herschel-Bulkley with Papanastasiou regularisation
+  heat_cleary_monaghan1999.py      SPH conduction, harmonic-mean conductivity
+  cooling_radiation_convection.py  free-surface radiation + convection, colour-gradient area
+  temperature.py                   predictor-corrector of T
+  extension.py                     the step hooks (Extension subclasses) and their registration
+"""
+
+from . import extension  # noqa: F401

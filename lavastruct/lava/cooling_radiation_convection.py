@@ -1,0 +1,122 @@
+"""Cooling of the free surface to air: radiation (Stefan-Boltzmann, grey body of emissivity eps)
+plus convection (Newton's law, coefficient h_c):
+
+    q_i = eps sigma (T_i^4 - T_air^4) + h_c (T_i - T_air)   [W/m^2]
+    dT_i/dt -= q_i A_i / (m_i c_p)
+
+Free-surface detection and area. The colour (Shepard) sum c_i = sum_j V_j W_ij over every
+neighbour, fluid and solid (so a particle on the ground is not exposed), is below its full
+lattice value inside one kernel support of a free surface only. A particle is free surface
+if c_i < surface_threshold * c_full; at h = 1.3 dp and the default 0.99 this flags exactly the
+first particle layer of a flat lattice surface (c = 0.789 c_full there, 0.9965 c_full one layer
+deeper) and, on a curved (staircase) surface, the second-layer particles that carry part of
+the colour gradient (0.95 misses them: a sphere of radius 6 dp then gets 10% too little area,
+0.99 gives -5%, radius 10 dp -0.2%). An interior particle has c = c_full up to the particle
+disorder; one flagged by a disorder of more than 1% adds an area proportional to its small
+|grad c|. Cost: one neighbour pass per stage, no extra storage.
+Its area is A_i = V_i |grad c_i| / s_lat: |grad c| integrated across an interface is the area
+per unit volume (continuum surface force, Brackbill, Kothe & Zemach 1992, J. Comput. Phys.
+100:335), and s_lat = dp sum_layers |grad c| over the flagged layers of a flat lattice
+surface (0.4724 at h = 1.3 dp with the renormalised gradient) makes it exact there
+(``surface_lattice_constants``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..sph.kernels import FLUID, SphParams, image_shift, wendland_f, wendland_w
+from .heat_cleary_monaghan1999 import particle_volume
+
+SIGMA_SB = 5.670374419e-8  # W/(m^2 K^4), CODATA 2018
+
+
+def surface_lattice_constants(h_factor: float, grad_scale: float, threshold: float) -> tuple[float, float]:
+    """(c_full, s_lat) on the cubic lattice of spacing 1 at h = h_factor: the full colour sum
+    sum_j W_ij (incl. self) and, for a flat free surface z = 0 over z < 0, sum over the layers
+    flagged as surface (c < threshold c_full) of |grad c| (gradient renormalised by grad_scale)."""
+    h = h_factor
+    a = 21.0 / (16.0 * math.pi * h**3)
+    n = int(math.ceil(2 * h)) + 1
+    g = np.arange(-n, n + 1, dtype=float)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    X, Y = X.ravel(), Y.ravel()
+
+    def sums(zi, zs):
+        c = 0.0
+        gz = 0.0
+        for zj in zs:
+            dz = zi - zj
+            r = np.sqrt(X**2 + Y**2 + dz**2)
+            q = r / h
+            m = q < 2.0
+            c += float(np.sum(a * (1 - q[m] / 2) ** 4 * (2 * q[m] + 1)))
+            gz += float(np.sum(-5.0 * a * grad_scale * (1 - q[m] / 2) ** 3 / h**2 * dz))
+        return c, abs(gz)
+
+    depth = int(math.ceil(2 * h)) + 2
+    full = np.arange(-2 * depth, 2 * depth + 1) + 0.5
+    c_full, _ = sums(0.5, full)
+    s_lat = 0.0
+    below = -(np.arange(0, 3 * depth) + 0.5)
+    for layer in range(depth):
+        c, gz = sums(below[layer], below)
+        if c < threshold * c_full:
+            s_lat += gz
+    return c_full, s_lat
+
+
+@wp.kernel
+def heat_surface_cooling(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+                         mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                         active: wp.array(dtype=wp.int32), T: wp.array(dtype=float), cp_fluid: float,
+                         vol_solid: float, c_cut: float, inv_s_lat: float, emissivity: float, h_c: float,
+                         T_air: float, accumulate: int, area: wp.array(dtype=float), dTdt: wp.array(dtype=float)):
+    """Free-surface flag and area A_i (written to ``area``), and dTdt_i -= q_i A_i / (m_i c_p)
+    (added to the conduction rate when accumulate, else written)."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if kind[i] != FLUID or active[i] == 0:
+        area[i] = 0.0
+        if accumulate == 0:
+            dTdt[i] = 0.0
+        return
+    xi = x[i]
+    Vi = mass[i] / rho[i]
+    c = Vi * wendland_w(0.0, P.h, P.alpha_d)
+    grad = wp.vec3(0.0, 0.0, 0.0)
+    sup2 = P.support * P.support
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if active[j] == 0:
+                continue
+            rij = xq - x[j]
+            r2 = wp.dot(rij, rij)
+            if r2 >= sup2 or r2 == 0.0:
+                continue
+            r = wp.sqrt(r2)
+            Vj = particle_volume(j, mass, rho, kind, vol_solid)
+            c += Vj * wendland_w(r, P.h, P.alpha_d)
+            grad += Vj * wendland_f(r, P.h, P.alpha_f) * rij
+    A = float(0.0)
+    if c < c_cut:
+        A = Vi * wp.length(grad) * inv_s_lat
+    area[i] = A
+    Ti = T[i]
+    T2 = Ti * Ti
+    Ta2 = T_air * T_air
+    qs = emissivity * 5.670374419e-8 * (T2 * T2 - Ta2 * Ta2) + h_c * (Ti - T_air)
+    rate = -qs * A / (mass[i] * cp_fluid)
+    if accumulate != 0:
+        dTdt[i] = dTdt[i] + rate
+    else:
+        dTdt[i] = rate

@@ -1,0 +1,20 @@
+"""Time integration of T with GPUSPH's predictor-corrector (Zago et al. 2018; the source's
+scheme, steps 2 and 4, applied to the energy equation): T* = T^n + dT/dt^n dt/2,
+T^(n+1) = T^n + dT/dt^(n*) dt. Particles of fixed-temperature solids keep their T."""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.kernel
+def heat_predict(dt: wp.array(dtype=float), T: wp.array(dtype=float), dTdt: wp.array(dtype=float),
+                 T_half: wp.array(dtype=float)):
+    i = wp.tid()
+    T_half[i] = T[i] + dTdt[i] * (0.5 * dt[0])
+
+
+@wp.kernel
+def heat_correct(dt: wp.array(dtype=float), T: wp.array(dtype=float), dTdt: wp.array(dtype=float)):
+    i = wp.tid()
+    T[i] = T[i] + dTdt[i] * dt[0]

@@ -1,0 +1,80 @@
+"""Yield-stress lava: Bingham / Herschel-Bulkley with the exponential regularisation of
+Papanastasiou (1987, J. Rheol. 31:385), as an effective viscosity of the strain-rate norm:
+
+    mu_eff = K gd^(n-1) + tau_y (1 - exp(-m gd)) / gd,   gd = sqrt(2 D:D),  D = (L + L^T)/2
+
+(n = 1: Bingham, K the plastic viscosity; Herschel & Bulkley 1926, Kolloid-Z. 39:291). K is the
+viscosity of the temperature law (or the constant one), so the yield term composes with it.
+At gd -> 0, mu_eff -> K + tau_y m (finite: the regularised material creeps at rate
+~ tau / (tau_y m) below yield). The result is capped by mu_cap. The strain rate D of the
+stage is from the SPH velocity gradient L_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij
+(Monaghan 1992, Annu. Rev. Astron. Astrophys. 30:543, eq. 2.9's difference form; exact for a
+constant field), with boundary particles at their no-slip velocity.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..sph.kernels import FLUID, SphParams, image_shift, wendland_f
+
+
+@wp.func
+def papanastasiou_viscosity(K: float, gd: float, tau_y: float, n: float, m: float, mu_cap: float):
+    """mu_eff = min(K gd^(n-1) + tau_y (1 - exp(-m gd))/gd, mu_cap) [Pa s]; gd [1/s]."""
+    g = wp.max(gd, 1.0e-12)
+    visc = K
+    if n != 1.0:
+        visc = K * wp.pow(g, n - 1.0)
+    x = m * g
+    plastic = tau_y * m  # limit of tau_y (1 - exp(-x))/g for x -> 0
+    if x > 1.0e-4:
+        plastic = tau_y * (1.0 - wp.exp(-x)) / g
+    return wp.min(visc + plastic, mu_cap)
+
+
+@wp.kernel
+def rheology_strain_rate(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                         rho: wp.array(dtype=float), mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                         active: wp.array(dtype=wp.int32), gd: wp.array(dtype=float)):
+    """gd_i = sqrt(2 D_i:D_i) from L_i = sum_j (m_j/rho_j) (v_j - v_i) (x) grad_i W_ij [1/s], fluid particles."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if kind[i] != FLUID or active[i] == 0:
+        gd[i] = 0.0
+        return
+    xi = x[i]
+    vi = v[i]
+    L = wp.mat33(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    sup2 = P.support * P.support
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if active[j] == 0:
+                continue
+            rij = xq - x[j]
+            r2 = wp.dot(rij, rij)
+            if r2 >= sup2 or r2 == 0.0:
+                continue
+            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+            L += (mass[j] / rho[j]) * wp.outer(v[j] - vi, f * rij)
+    D = 0.5 * (L + wp.transpose(L))
+    gd[i] = wp.sqrt(2.0 * wp.ddot(D, D))
+
+
+@wp.kernel
+def rheology_papanastasiou1987(gd: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), K_const: float,
+                               tau_y: float, n: float, m: float, mu_cap: float, mu: wp.array(dtype=float)):
+    """mu_i = Papanastasiou(K, gd_i); K = K_const if > 0 (constant law) else the mu_i the temperature law wrote."""
+    i = wp.tid()
+    if kind[i] != FLUID:
+        return
+    K = K_const
+    if K <= 0.0:
+        K = mu[i]
+    mu[i] = papanastasiou_viscosity(K, gd[i], tau_y, n, m, mu_cap)
