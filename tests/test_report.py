@@ -347,3 +347,81 @@ def test_figures_skipped_without_matplotlib(tmp_path, monkeypatch):
     rep = make_report(run, progress=False)
     assert "matplotlib" in rep.figures_skipped
     assert {p.name for p in rep.files} == {"loads.csv", "summary.json"}
+
+
+# ---- a real coupled run (issue 5's coupling): a hydrostatic column against a wall of fixed tiles ----
+
+def _real_wall_scene(dp=0.0125, H=0.2, n_tiles=4, tile_h=0.0625, thick=0.05, width=0.1):
+    from conftest import column_in_tank
+
+    wy = 6 * dp
+    sc = column_in_tank(dp, width + thick, H, n_tiles * tile_h, nu=0.05, fluid_width=width,
+                        solver={"t_end": 0.3}, output={"interval": 0.02})
+    sc["name"] = "hydrostatic_wall"
+    sc["body"] = [{"name": f"tile{i}", "type": "box", "size": [thick, wy, tile_h],
+                   "position": [width + thick / 2, wy / 2, (i + 0.5) * tile_h], "mode": "fixed",
+                   "density": 2400.0} for i in range(n_tiles)]
+    return sc, wy
+
+
+@pytest.mark.slow
+def test_real_hydrostatic_wall_run(tmp_path):
+    """A settled column of depth H = 0.2 m against 4 fixed tiles (quasi-2D, width W = 6 dp):
+    wall normal force rho g W H^2 / 2 within 3%, height of application H/3 within 5%,
+    per-tile force rho g W (d2^2 - d1^2) / 2 within 3% of the wall total; tile forces add
+    up to the per-particle forces of the same frame."""
+    pytest.importorskip("lavastruct.couple")
+    from conftest import DEVICE
+    from lavastruct.scene import scene_from_dict
+    from lavastruct.simulation import Simulation
+
+    RHO_W, H = 1000.0, 0.2
+    d, W = _real_wall_scene(H=H)
+    sim = Simulation(scene_from_dict(d), DEVICE)
+    out = tmp_path / "run"
+    sim.run(out, progress=False)
+    rep = make_report(out, progress=False, figures=True)
+    r = L.read_run(out)
+    n, src = L.wall_normal(r)
+    assert n == pytest.approx([1.0, 0.0, 0.0], abs=1e-3), src
+    ws = L.wall_series(r, n)
+    late = ws.t >= ws.t[-1] - 0.05                # average the last 0.05 s (acoustic ripple)
+    F_ref = RHO_W * G * W * H**2 / 2
+    Fn = ws.normal[late].mean()
+    h_app = ws.moment_base[late].mean() / Fn
+    print(f"real wall: F_n = {Fn:.4f} N (ref {F_ref:.4f}), height {h_app:.4f} m (ref {H / 3:.4f})")
+    assert Fn == pytest.approx(F_ref, rel=0.03)
+    assert h_app == pytest.approx(H / 3, rel=0.05)
+    for i, b in enumerate(b for b in r.bodies if b.is_tile):
+        z1, z2 = i * 0.0625, (i + 1) * 0.0625
+        d1, d2 = max(H - z2, 0.0), max(H - z1, 0.0)
+        ref = RHO_W * G * W * (d2**2 - d1**2) / 2
+        got = (b.force[np.isin(np.round(b.t, 12), ws.t[late])] @ n).mean()
+        print(f"  {b.name}: {got:.4f} N (ref {ref:.4f})")
+        assert got == pytest.approx(ref, abs=0.03 * F_ref)
+    chk = rep.summary["checks"]["particle_force_sum"]
+    if chk is not None:
+        assert chk["max_rel_diff"] < 1e-4, chk
+    assert all(b["moved"] == [] for b in rep.summary["bodies"].values())
+
+
+def test_floating_bodies_only_and_cli_options(tmp_path):
+    """Bodies but no tiles: per-body rows and summary, wall null; bad --normal / --times: exit 2."""
+    run = tmp_path / "run"
+    write_run(run / "result.h5", rows=2)
+    with h5py.File(run / "result.h5", "a") as f:
+        for nm in json.loads(f["bodies"].attrs["names"]):
+            f["bodies"][nm].attrs["kind"] = "floating"
+            f["bodies"][nm].attrs["mode"] = "free"
+    r = cli(run, "--normal", "0,1,0", "--color-by", "pressure")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((run / "summary.json").read_text())
+    assert s["wall"] is None and s["wall_normal"] == [0.0, 1.0, 0.0] and s["wall_normal_source"] == "option"
+    F, _ = tile_load(1.0, 0.0, 0.5)
+    assert s["bodies"]["tile_r0c0"]["peak_force"]["magnitude"] == pytest.approx(F, rel=1e-9)
+    assert (run / "wall_front.png").stat().st_size > 5000
+    for opt, val, msg in (("--normal", "1,0", "--normal: expected three numbers"),
+                          ("--times", "a,b", "--times: expected numbers"),
+                          ("--normal", "0,0,1", "has no horizontal part")):
+        r = cli(run, opt, val)
+        assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, r.stderr
