@@ -425,3 +425,25 @@ def test_floating_bodies_only_and_cli_options(tmp_path):
                           ("--normal", "0,0,1", "has no horizontal part")):
         r = cli(run, opt, val)
         assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_status_derived_from_poses_when_not_stored(tmp_path):
+    """No status dataset: slid once the COM moved dp/2 = 0.025 m horizontally, toppled once
+    tilted more than 10 degrees (the coupling's defaults), sticky."""
+    run = tmp_path / "run"
+    write_run(run / "result.h5")
+    with h5py.File(run / "result.h5", "a") as f:
+        for nm in json.loads(f["bodies"].attrs["names"]):
+            del f["bodies"][nm]["status"]
+        pose = f["bodies/tile_r1c0/pose"][()]
+        pose[:, 0] += [0.0, 0.01, 0.03, 0.03, 0.03]
+        f["bodies/tile_r1c0/pose"][...] = pose
+        pose = f["bodies/tile_r3c0/pose"][()]
+        a = np.radians(20.0)                      # about y at the last output
+        pose[4, 3:7] = [0.0, np.sin(a / 2), 0.0, np.cos(a / 2)]
+        f["bodies/tile_r3c0/pose"][...] = pose
+    s = make_report(run, figures=False, progress=False).summary
+    assert s["wall"]["moved"] == {"slid": ["tile_r1c0"], "toppled": ["tile_r3c0"], "released": []}
+    assert s["bodies"]["tile_r1c0"]["moved_at"] == pytest.approx(0.2)
+    assert s["bodies"]["tile_r3c0"]["moved_at"] == pytest.approx(0.4)
+    assert s["bodies"]["tile_r0c0"]["status_source"] == "derived from poses"

@@ -167,7 +167,7 @@ def wall_front_figure(run: L.Run, n: np.ndarray, summary: dict, path, color_by: 
         ax.set_aspect("equal")
         ax.set_xlabel("along the wall (n × z) [m]")
         ax.set_ylabel("z [m]")
-        ax.set_title("peak pressure on body particles [Pa]\n(largest through the thickness)", fontsize=10)
+        ax.set_title("peak pressure on the body surface\nfacing the flow [Pa]", fontsize=10)
         fig.colorbar(sc, ax=ax, shrink=0.85, label="Pa")
     fig.suptitle(f"wall seen from the flow (normal n = [{n[0]:.2f}, {n[1]:.2f}, {n[2]:.2f}]); "
                  "red: tile moved (S slid, T toppled, R released)", fontsize=9)

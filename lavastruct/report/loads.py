@@ -319,8 +319,24 @@ def body_impulse(b: Body) -> tuple[np.ndarray, bool]:
     return J, False
 
 
-def body_status(b: Body) -> np.ndarray | None:
-    return b.status
+def body_status(b: Body, dp: float | None = None, topple_deg: float = 10.0) -> tuple[np.ndarray | None, str]:
+    """(status (K,), source): stored, else from the poses like the coupling does (sticky: slid once
+    the COM moved dp/2 horizontally, toppled once tilted by topple_deg), else None."""
+    if b.status is not None:
+        return b.status, "run"
+    if b.pose is None or not len(b.pose) or not dp:
+        return None, "not recorded"
+    d = b.pose[:, :3] - b.pose[0, :3]
+    slid = np.hypot(d[:, 0], d[:, 1]) > 0.5 * dp
+    up0 = _up_axis(b.pose[0])
+    tilt = np.array([np.degrees(np.arccos(np.clip(_up_axis(q) @ up0, -1.0, 1.0))) for q in b.pose])
+    st = np.where(tilt > topple_deg, 2, np.where(slid, 1, 0))
+    return np.maximum.accumulate(st), "derived from poses"
+
+
+def _up_axis(pose) -> np.ndarray:
+    """The body's initial vertical axis carried by the pose's rotation."""
+    return quat_to_matrix(pose[3:7]) @ UP
 
 
 @dataclass
@@ -428,7 +444,7 @@ def _peak(t, values):
     return float(t[k]), float(values[k])
 
 
-def body_summary(b: Body, n: np.ndarray) -> dict:
+def body_summary(b: Body, n: np.ndarray, dp: float | None = None) -> dict:
     mag = np.linalg.norm(b.force, axis=1)
     Fn = b.force @ n
     tk, _ = _peak(b.t, mag)
@@ -452,7 +468,8 @@ def body_summary(b: Body, n: np.ndarray) -> dict:
         out["p_max"] = dict(t=tp, value=pv)
     else:
         out["p_max"] = None
-    st = body_status(b)
+    st, st_src = body_status(b, dp)
+    out["status_source"] = st_src
     if st is not None and len(st):
         reached = sorted({int(s) for s in st if int(s) != 0})
         moved_k = np.nonzero(st != 0)[0]
@@ -499,7 +516,8 @@ def particle_force_check(run: Run, frames) -> dict | None:
 
 def summarize(run: Run, n: np.ndarray, n_source: str, particle_frames=None) -> dict:
     ws = wall_series(run, n)
-    bodies = {b.name: body_summary(b, n) for b in run.bodies}
+    dp = run.attrs.get("dp")
+    bodies = {b.name: body_summary(b, n, float(dp) if dp is not None else None) for b in run.bodies}
     notes = list(run.notes)
     for b in run.bodies:
         if b.impulse is None:
