@@ -66,6 +66,9 @@ class LinearSolverConfig:
     operator: str = param("assembled", choices=("assembled", "matrix_free"),
                           doc="assemble the Morris operator once per solve (ELL rows) or recompute it in every product")
     warm_start: bool = param(True, doc="start from the current velocity")
+    implicit_walls: bool = param(True, doc="solve the no-slip wall velocity (solver.noslip) with the unknowns "
+                                           "(non-symmetric: BiCGSTAB; assembled operator only) instead of lagging "
+                                           "it one stage (symmetric: CG)")
 
 
 @dataclass(kw_only=True)
@@ -285,6 +288,8 @@ class Scene:
     material: MaterialConfig = param(doc=MaterialConfig.__doc__)
     fluid: list[FluidRegion] = param(doc="fluid regions ([[fluid]] tables), at least one")
     boundary: list[BoundaryConfig] = param([], doc="static boundaries ([[boundary]] tables)")
+    body: list[BodyConfig] = param([], doc="rigid bodies coupled with the fluid ([[body]] tables, Newton)")
+    coupling: CouplingConfig = section(CouplingConfig)
     heat: HeatConfig = section(HeatConfig)
     output: OutputConfig = section(OutputConfig)
     source: str = field(default="", metadata=dict(internal=True))

@@ -195,6 +195,8 @@ def make_extensions(model, state) -> list:
     """The runtime extensions of the scene's active effects, built once and shared by solvers."""
     if any(n.startswith(("heat.", "rheology.")) for n in model.plan.names):
         from .. import lava  # noqa: F401  (registers the lava extensions; not imported by other scenes)
+    if "coupling.newton" in model.plan.names:
+        from .. import coupling  # noqa: F401  (registers coupling.newton; imports Newton only for scenes with bodies)
     return [EXTENSIONS[n](model, state) for n in model.plan.names if n in EXTENSIONS]
 
 

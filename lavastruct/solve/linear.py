@@ -39,7 +39,11 @@ def neighbour_slots(h_factor: float) -> int:
 class ViscousSolver:
     """Solves (I - theta dt V) u = b for the fluid unknowns, V the Morris operator.
 
-    Owns its work arrays (allocated once); ``solve`` only launches kernels.
+    Wall particles enter either with a known (lagged) velocity — the matrix is symmetric
+    positive definite and CG solves it — or, with ``implicit_walls`` (assembled operator and a
+    no-slip model), with their mirrored velocity as a function of the unknowns: the matrix is
+    then non-symmetric and BiCGSTAB solves it. Owns its work arrays (allocated once);
+    ``solve`` only launches kernels.
     """
 
     def __init__(self, model, active, cfg):
@@ -53,9 +57,21 @@ class ViscousSolver:
         else:
             self.tol, self.stagnation = PRESETS[cfg.preset]
         self.max_iter = cfg.max_iterations
-        self.k_max = neighbour_slots(model.h / model.dp) if self.operator == "assembled" else 1
-        self.cols = wp.zeros(n * self.k_max, dtype=wp.int32, device=dev)
-        self.vals = wp.zeros(n * self.k_max, dtype=float, device=dev)
+        noslip = model.scene.solver.noslip
+        self.implicit_walls = bool(cfg.implicit_walls and noslip != "none" and self.operator == "assembled"
+                                   and model.n_boundary > 0)
+        self.method = "bicgstab" if self.implicit_walls else "cg"
+        self.noslip_code = {"none": 0, "adami2012": 1, "morris1997": 2}[noslip]
+        slots = neighbour_slots(model.h / model.dp)
+        self.k_max = slots if self.operator == "assembled" else 1
+        self.k_wall = slots if self.implicit_walls else 0
+        self.k_b = slots if self.implicit_walls else 0
+        z = lambda k, dt: wp.zeros(max(k, 1), dtype=dt, device=dev)  # noqa: E731
+        self.cols, self.vals = z(n * self.k_max, wp.int32), z(n * self.k_max, float)
+        self.wcols, self.wvals, self.wcount = z(n * self.k_wall, wp.int32), z(n * self.k_wall, float), z(n, wp.int32)
+        self.bcols, self.bvals, self.bcount = z(n * self.k_b, wp.int32), z(n * self.k_b, float), z(n, wp.int32)
+        self.known = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.sb = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.count = wp.zeros(n, dtype=wp.int32, device=dev)
         self.wall_diag = wp.zeros(n, dtype=float, device=dev)
         self.wall_rhs = wp.zeros(n, dtype=wp.vec3, device=dev)
@@ -65,7 +81,11 @@ class ViscousSolver:
         self.z = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.p = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.ap = wp.zeros(n, dtype=wp.vec3, device=dev)
-        self.acc = wp.zeros((4, K.N_SLOTS), dtype=wp.vec3d, device=dev)
+        if self.method == "bicgstab":
+            self.rhat, self.vv, self.s_, self.t_, self.phat, self.shat = (
+                wp.zeros(n, dtype=wp.vec3, device=dev) for _ in range(6))
+            self.sc = wp.zeros(5, dtype=wp.vec3d, device=dev)
+        self.acc = wp.zeros((K.N_Q, K.N_SLOTS), dtype=wp.vec3d, device=dev)
         self.rz = wp.zeros(1, dtype=wp.vec3d, device=dev)
         self.bb = wp.zeros(1, dtype=wp.vec3d, device=dev)
         self.alpha = wp.zeros(1, dtype=wp.vec3d, device=dev)
@@ -77,34 +97,55 @@ class ViscousSolver:
         #: [solves, iterations, max iterations, not converged, last rel. residual, max rel. residual]
         self.stats = wp.zeros(6, dtype=wp.float64, device=dev)
 
-    # -- one product y = A u ---------------------------------------------------------------
-    def _apply(self, grid, x, rho, mu, dt, theta, u, y):
+    # -- one product y = A u, accumulating w . y and y . y ------------------------------------
+    def _apply(self, grid, x, rho, mu, dt, theta, u, w, y):
         m = self.model
         if self.operator == "assembled":
+            if self.implicit_walls:
+                wp.launch(K.wall_mirror_apply, dim=m.n, device=m.device,
+                          inputs=[self.bcols, self.bvals, self.bcount, self.k_b, m.kind, u], outputs=[self.sb])
             wp.launch(K.apply_assembled, dim=m.n, device=m.device,
-                      inputs=[self.cols, self.vals, self.count, self.k_max, self.wall_diag, m.mass, m.kind,
-                              self.active, u], outputs=[y, self.acc])
+                      inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount,
+                              self.k_wall, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w],
+                      outputs=[y, self.acc])
         else:
             wp.launch(K.apply_matrix_free, dim=m.n, device=m.device,
                       inputs=[grid.id, m.params, x, rho, m.mass, m.kind, self.active, mu, dt, theta,
-                              self.wall_diag, u], outputs=[y, self.acc])
+                              self.wall_diag, u, w], outputs=[y, self.acc])
 
     def solve(self, grid, x, rho, mu, v_known, dt, theta, b, u):
         """Solve in place: ``u`` holds the initial guess on entry and the solution on exit.
 
         grid: HashGrid built on ``x``; x [m], rho [kg/m^3], mu [Pa s] of the stage the operator
-        is evaluated at; v_known [m/s] wall velocities (read at boundary particles); dt [s]
-        device array; theta [-] fraction of dt (1/2 predictor, 1 corrector); b [m/s] right-hand side.
+        is evaluated at; v_known [m/s] the stage's wall-particle velocities (used when walls are
+        lagged); dt [s] device array; theta [-] fraction of dt (1/2 predictor, 1 corrector);
+        b [m/s] right-hand side.
         """
         m = self.model
         dev = m.device
         store = 1 if self.operator == "assembled" else 0
+        if self.implicit_walls:
+            wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev,
+                      inputs=[grid.id, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
+                              self.k_b], outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow])
+            v_known = self.known
         wp.launch(K.assemble_viscous, dim=m.n, device=dev,
                   inputs=[grid.id, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,
-                          self.k_max],
-                  outputs=[self.cols, self.vals, self.count, self.wall_diag, self.wall_rhs, self.dinv, self.overflow])
-        self._apply(grid, x, rho, mu, dt, theta, u, self.ap)
+                          self.k_max, self.k_wall],
+                  outputs=[self.cols, self.vals, self.count, self.wcols, self.wvals, self.wcount, self.wall_diag,
+                           self.wall_rhs, self.dinv, self.overflow])
+        self._apply(grid, x, rho, mu, dt, theta, u, u, self.ap)
         self.acc.zero_()
+        stag = 1 if self.stagnation else 0
+        if self.method == "cg":
+            self._cg(grid, x, rho, mu, dt, theta, b, u, stag)
+        else:
+            self._bicgstab(grid, x, rho, mu, dt, theta, b, u, stag)
+        wp.launch(K.cg_record, dim=1, device=dev, inputs=[self.iters, self.rel, self.tol, stag],
+                  outputs=[self.stats])
+
+    def _cg(self, grid, x, rho, mu, dt, theta, b, u, stag):
+        m, dev = self.model, self.model.device
         wp.launch(K.cg_init, dim=m.n, device=dev,
                   inputs=[b, self.wall_rhs, m.mass, self.dinv, m.kind, self.active, self.ap],
                   outputs=[self.r, self.z, self.p, self.acc])
@@ -112,25 +153,50 @@ class ViscousSolver:
                   outputs=[self.iters, self.cond, self.best])
 
         def body():
-            self._apply(grid, x, rho, mu, dt, theta, self.p, self.ap)
+            self._apply(grid, x, rho, mu, dt, theta, self.p, self.p, self.ap)
             wp.launch(K.cg_alpha, dim=1, device=dev, inputs=[self.acc, self.rz], outputs=[self.alpha])
             wp.launch(K.cg_update_xr, dim=m.n, device=dev,
                       inputs=[self.alpha, self.p, self.ap, self.dinv, m.kind, self.active],
                       outputs=[u, self.r, self.z, self.acc])
             wp.launch(K.cg_beta, dim=1, device=dev,
-                      inputs=[self.acc, self.rz, self.bb, self.beta, self.tol, self.max_iter,
-                              1 if self.stagnation else 0],
+                      inputs=[self.acc, self.rz, self.bb, self.beta, self.tol, self.max_iter, stag],
                       outputs=[self.iters, self.cond, self.rel, self.best])
             wp.launch(K.cg_update_p, dim=m.n, device=dev, inputs=[self.beta, self.z, m.kind, self.active],
                       outputs=[self.p])
 
         wp.capture_while(self.cond, body)
-        wp.launch(K.cg_record, dim=1, device=dev,
-                  inputs=[self.iters, self.rel, self.tol, 1 if self.stagnation else 0], outputs=[self.stats])
+
+    def _bicgstab(self, grid, x, rho, mu, dt, theta, b, u, stag):
+        m, dev = self.model, self.model.device
+        wp.launch(K.bicg_init, dim=m.n, device=dev,
+                  inputs=[b, self.wall_rhs, m.mass, m.kind, self.active, self.ap],
+                  outputs=[self.r, self.rhat, self.p, self.vv, self.acc])
+        wp.launch(K.bicg_start, dim=1, device=dev, inputs=[self.acc, self.sc, self.bb],
+                  outputs=[self.iters, self.cond, self.best])
+
+        def body():
+            wp.launch(K.bicg_beta, dim=1, device=dev, inputs=[self.sc])
+            wp.launch(K.bicg_p, dim=m.n, device=dev,
+                      inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
+            self._apply(grid, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
+            wp.launch(K.bicg_alpha, dim=1, device=dev, inputs=[self.acc, self.sc])
+            wp.launch(K.bicg_s, dim=m.n, device=dev,
+                      inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.s_, self.shat])
+            self._apply(grid, x, rho, mu, dt, theta, self.shat, self.s_, self.t_)
+            wp.launch(K.bicg_omega, dim=1, device=dev, inputs=[self.acc, self.sc])
+            wp.launch(K.bicg_xr, dim=m.n, device=dev,
+                      inputs=[self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind, self.active],
+                      outputs=[u, self.r, self.acc])
+            wp.launch(K.bicg_check, dim=1, device=dev,
+                      inputs=[self.acc, self.sc, self.bb, self.tol, self.max_iter, stag],
+                      outputs=[self.iters, self.cond, self.rel, self.best])
+
+        wp.capture_while(self.cond, body)
 
     def read_stats(self) -> dict:
         s = self.stats.numpy()
         solves = max(s[0], 1.0)
         return dict(solves=int(s[0]), iterations=int(s[1]), mean_iterations=float(s[1] / solves),
                     max_iterations=int(s[2]), not_converged=int(s[3]), last_residual=float(s[4]),
-                    max_residual=float(s[5]), ell_overflow=int(self.overflow.numpy()[0]), tolerance=self.tol)
+                    max_residual=float(s[5]), ell_overflow=int(self.overflow.numpy()[0]), tolerance=self.tol,
+                    method=self.method)

@@ -22,13 +22,16 @@ from __future__ import annotations
 
 import warp as wp
 
-from .kernels import FLUID, SphParams, image_shift, morris_coefficient, pair_viscosity, wendland_f
+from .kernels import FLUID, SphParams, image_shift, morris_coefficient, pair_viscosity, wendland_f, wendland_w
 
 N_SLOTS = 64
 Q_PAP = wp.constant(0)
 Q_RZ = wp.constant(1)
 Q_RR = wp.constant(2)
 Q_BB = wp.constant(3)
+Q_YY = wp.constant(4)
+Q_RHR = wp.constant(5)
+N_Q = 6
 
 
 @wp.func
@@ -40,12 +43,17 @@ def is_unknown(i: int, kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp
 def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                      mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
                      mu: wp.array(dtype=float), v: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float), theta: float,
-                     store: int, k_max: int, cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
-                     count: wp.array(dtype=wp.int32), wall_diag: wp.array(dtype=float),
+                     store: int, k_max: int, k_wall: int, cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
+                     count: wp.array(dtype=wp.int32), wcols: wp.array(dtype=wp.int32),
+                     wvals: wp.array(dtype=float), wcount: wp.array(dtype=wp.int32), wall_diag: wp.array(dtype=float),
                      wall_rhs: wp.array(dtype=wp.vec3), dinv: wp.array(dtype=float),
                      overflow: wp.array(dtype=wp.int32)):
     """Rows of the operator for fluid particle i (ELL layout with k_max slots if store != 0),
-    its wall terms and its Jacobi preconditioner 1 / (m_i (1 + theta dt sum_j K_ij))."""
+    its wall terms and its Jacobi preconditioner 1 / (m_i (1 + theta dt sum_j K_ij)).
+
+    ``v`` holds the known part of each wall particle's velocity: the stage's wall velocity
+    (lagged walls) or (1 + r_b) v_wall (implicit mirrored walls, then k_wall > 0 and the wall
+    coefficients are stored in wcols/wvals so the operator can add sum_b c_ib s_b(u))."""
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
     if not is_unknown(i, kind, active):
@@ -59,6 +67,7 @@ def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), 
     rhoi = rho[i]
     mui = mu[i]
     n = int(0)
+    nw = int(0)
     diag = float(0.0)
     wd = float(0.0)
     wr = wp.vec3(0.0, 0.0, 0.0)
@@ -94,18 +103,114 @@ def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), 
             else:
                 wd += c
                 wr += c * v[j]
+                if k_wall > 0:
+                    if nw < k_wall:
+                        wcols[i * k_wall + nw] = j
+                        wvals[i * k_wall + nw] = c
+                    else:
+                        wp.atomic_add(overflow, 0, 1)
+                    nw += 1
     count[i] = wp.min(n, k_max)
+    if k_wall > 0:
+        wcount[i] = wp.min(nw, k_wall)
     wall_diag[i] = wd
     wall_rhs[i] = wr
     dinv[i] = 1.0 / (mass[i] * (1.0 + diag))
 
 
+@wp.func
+def cw(a: wp.vec3, b: wp.vec3):
+    """Componentwise product in float64."""
+    return wp.vec3d(wp.float64(a[0] * b[0]), wp.float64(a[1] * b[1]), wp.float64(a[2] * b[2]))
+
+
+@wp.func
+def accumulate_apply(acc: wp.array2d(dtype=wp.vec3d), i: int, w: wp.vec3, y: wp.vec3):
+    """acc[Q_PAP] += w . y and acc[Q_YY] += y . y, per component."""
+    wp.atomic_add(acc, Q_PAP, i % 64, cw(w, y))
+    wp.atomic_add(acc, Q_YY, i % 64, cw(y, y))
+
+
+@wp.kernel
+def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
+                         active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
+                         wall_nd: wp.array(dtype=wp.vec4), noslip: int, k_b: int, bcols: wp.array(dtype=wp.int32),
+                         bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
+                         known: wp.array(dtype=wp.vec3), overflow: wp.array(dtype=wp.int32)):
+    """Implicit no-slip walls: wall particle b's velocity is v_b = known_b - s_b(u) with
+    s_b = sum_f w_bf u_f over fluid neighbours, w_bf = r_b W_bf / sum W, known_b = (1 + r_b) v_wall;
+    r_b = 1 (Adami et al. 2012, eq. 23) or d_b / d~ capped at 4 (Morris et al. 1997, mirror),
+    the same weights as ``fluid.boundary_state``. Makes the operator non-symmetric (BiCGSTAB)."""
+    tid = wp.tid()
+    b = wp.hash_grid_point_id(grid, tid)
+    if kind[b] == FLUID:
+        bcount[b] = 0
+        return
+    xb = x[b]
+    nd = wall_nd[b]
+    nrm = wp.vec3(nd[0], nd[1], nd[2])
+    sw = float(0.0)
+    sdw = float(0.0)
+    n = int(0)
+    for k in range(P.n_images):
+        s4 = image_shift(k, xb, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xb + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if kind[j] != FLUID or active[j] == 0:
+                continue
+            rbj = xq - x[j]
+            r = wp.length(rbj)
+            if r >= P.support:
+                continue
+            w = wendland_w(r, P.h, P.alpha_d)
+            sw += w
+            sdw += w * (wp.dot(nrm, -rbj) - nd[3])
+            if n < k_b:
+                bcols[b * k_b + n] = j
+                bvals[b * k_b + n] = w
+            else:
+                wp.atomic_add(overflow, 0, 1)
+            n += 1
+    n = wp.min(n, k_b)
+    bcount[b] = n
+    ratio = float(1.0)
+    if noslip == 2 and sw > 0.0 and sdw > 0.0:
+        ratio = wp.min(nd[3] / (sdw / sw), 4.0)
+    if sw > 0.0:
+        for e in range(n):
+            bvals[b * k_b + e] = bvals[b * k_b + e] * ratio / sw
+        known[b] = (1.0 + ratio) * v_wall[b]
+    else:
+        bcount[b] = 0
+        known[b] = v_wall[b]
+
+
+@wp.kernel
+def wall_mirror_apply(bcols: wp.array(dtype=wp.int32), bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
+                      k_b: int, kind: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3),
+                      sb: wp.array(dtype=wp.vec3)):
+    """s_b = sum_f w_bf u_f for every wall particle b."""
+    b = wp.tid()
+    if kind[b] == FLUID:
+        return
+    acc = wp.vec3(0.0, 0.0, 0.0)
+    for e in range(bcount[b]):
+        acc += bvals[b * k_b + e] * u[bcols[b * k_b + e]]
+    sb[b] = acc
+
+
 @wp.kernel
 def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float), count: wp.array(dtype=wp.int32),
-                    k_max: int, wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float),
+                    k_max: int, wcols: wp.array(dtype=wp.int32), wvals: wp.array(dtype=float),
+                    wcount: wp.array(dtype=wp.int32), k_wall: int, sb: wp.array(dtype=wp.vec3),
+                    wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float),
                     kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3),
-                    y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
-    """y = A u from the stored rows; accumulates u . y per component into acc[Q_PAP]."""
+                    w: wp.array(dtype=wp.vec3), y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """y = A u from the stored rows (+ sum_b c_ib s_b for implicit walls); accumulates w . y and y . y."""
     i = wp.tid()
     if not is_unknown(i, kind, active):
         y[i] = wp.vec3(0.0, 0.0, 0.0)
@@ -115,19 +220,22 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
     base = i * k_max
     for n in range(count[i]):
         s += vals[base + n] * (ui - u[cols[base + n]])
+    if k_wall > 0:
+        wb = i * k_wall
+        for n in range(wcount[i]):
+            s += wvals[wb + n] * sb[wcols[wb + n]]
     yi = mass[i] * s
     y[i] = yi
-    wp.atomic_add(acc, Q_PAP, i % 64, wp.vec3d(wp.float64(ui[0] * yi[0]), wp.float64(ui[1] * yi[1]),
-                                               wp.float64(ui[2] * yi[2])))
+    accumulate_apply(acc, i, w[i], yi)
 
 
 @wp.kernel
 def apply_matrix_free(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                       mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
                       mu: wp.array(dtype=float), dt: wp.array(dtype=float), theta: float,
-                      wall_diag: wp.array(dtype=float), u: wp.array(dtype=wp.vec3), y: wp.array(dtype=wp.vec3),
-                      acc: wp.array2d(dtype=wp.vec3d)):
-    """y = A u with the coefficients recomputed in the neighbour loop (no stored rows)."""
+                      wall_diag: wp.array(dtype=float), u: wp.array(dtype=wp.vec3), w: wp.array(dtype=wp.vec3),
+                      y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """y = A u with the coefficients recomputed in the neighbour loop (no stored rows; walls lagged)."""
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
     if not is_unknown(i, kind, active):
@@ -159,14 +267,7 @@ def apply_matrix_free(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3),
             s += c * (ui - u[j])
     yi = mass[i] * s
     y[i] = yi
-    wp.atomic_add(acc, Q_PAP, i % 64, wp.vec3d(wp.float64(ui[0] * yi[0]), wp.float64(ui[1] * yi[1]),
-                                               wp.float64(ui[2] * yi[2])))
-
-
-@wp.func
-def cw(a: wp.vec3, b: wp.vec3):
-    """Componentwise product in float64."""
-    return wp.vec3d(wp.float64(a[0] * b[0]), wp.float64(a[1] * b[1]), wp.float64(a[2] * b[2]))
+    accumulate_apply(acc, i, w[i], yi)
 
 
 @wp.kernel
@@ -249,6 +350,7 @@ def cg_start(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), bb: 
 @wp.kernel
 def cg_alpha(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), alpha: wp.array(dtype=wp.vec3d)):
     pap = slot_sum(acc, Q_PAP)
+    slot_sum(acc, Q_YY)  # not used by CG; cleared
     a = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     r = rz[0]
     for c in range(3):
@@ -308,3 +410,170 @@ def cg_record(iters: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64), 
         stats[3] = stats[3] + wp.float64(1.0)
     stats[4] = r
     stats[5] = wp.max(stats[5], r)
+
+
+# --- BiCGSTAB (van der Vorst 1992, SIAM J. Sci. Stat. Comput. 13:631, Alg. 3.1 with right Jacobi
+# preconditioning), three components at once; used when implicit walls make A non-symmetric ---
+
+@wp.func
+def v3(a: wp.vec3d):
+    return wp.vec3(float(a[0]), float(a[1]), float(a[2]))
+
+
+@wp.kernel
+def bicg_init(b: wp.array(dtype=wp.vec3), wall_rhs: wp.array(dtype=wp.vec3), mass: wp.array(dtype=float),
+              kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), ax: wp.array(dtype=wp.vec3),
+              r: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3), p: wp.array(dtype=wp.vec3),
+              vv: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """r = rhat = m (b + wall_rhs) - A x0; p = v = 0; accumulates rhat.r and |rhs|^2."""
+    i = wp.tid()
+    z = wp.vec3(0.0, 0.0, 0.0)
+    p[i] = z
+    vv[i] = z
+    if not is_unknown(i, kind, active):
+        r[i] = z
+        rhat[i] = z
+        return
+    bi = mass[i] * (b[i] + wall_rhs[i])
+    ri = bi - ax[i]
+    r[i] = ri
+    rhat[i] = ri
+    wp.atomic_add(acc, Q_RHR, i % 64, cw(ri, ri))
+    wp.atomic_add(acc, Q_BB, i % 64, cw(bi, bi))
+
+
+@wp.kernel
+def bicg_start(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
+               iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32), best: wp.array(dtype=wp.float64)):
+    """sc = [rho_new, rho_old, alpha, omega, beta]."""
+    one = wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(1.0))
+    sc[0] = slot_sum(acc, Q_RHR)
+    sc[1] = one
+    sc[2] = one
+    sc[3] = one
+    bb[0] = slot_sum(acc, Q_BB)
+    iters[0] = 0
+    cond[0] = 1
+    best[0] = wp.float64(1.0e300)
+    best[1] = wp.float64(1.0e300)
+
+
+@wp.func
+def safe_div(a: wp.float64, b: wp.float64):
+    if b == wp.float64(0.0):
+        return wp.float64(0.0)
+    return a / b
+
+
+@wp.kernel
+def bicg_beta(sc: wp.array(dtype=wp.vec3d)):
+    """beta = (rho_new / rho_old) (alpha / omega)."""
+    rn = sc[0]
+    ro = sc[1]
+    al = sc[2]
+    om = sc[3]
+    bt = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for c in range(3):
+        bt[c] = safe_div(rn[c], ro[c]) * safe_div(al[c], om[c])
+    sc[4] = bt
+
+
+@wp.kernel
+def bicg_p(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
+           dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+           p: wp.array(dtype=wp.vec3), phat: wp.array(dtype=wp.vec3)):
+    """p = r + beta (p - omega v); phat = D^-1 p."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        phat[i] = wp.vec3(0.0, 0.0, 0.0)
+        return
+    pi = r[i] + wp.cw_mul(v3(sc[4]), p[i] - wp.cw_mul(v3(sc[3]), vv[i]))
+    p[i] = pi
+    phat[i] = dinv[i] * pi
+
+
+@wp.kernel
+def bicg_alpha(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d)):
+    """alpha = rho_new / (rhat . v)."""
+    rv = slot_sum(acc, Q_PAP)
+    slot_sum(acc, Q_YY)
+    rn = sc[0]
+    al = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for c in range(3):
+        al[c] = safe_div(rn[c], rv[c])
+    sc[2] = al
+
+
+@wp.kernel
+def bicg_s(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
+           dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+           s_: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3)):
+    """s = r - alpha v; shat = D^-1 s."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        s_[i] = wp.vec3(0.0, 0.0, 0.0)
+        shat[i] = wp.vec3(0.0, 0.0, 0.0)
+        return
+    si = r[i] - wp.cw_mul(v3(sc[2]), vv[i])
+    s_[i] = si
+    shat[i] = dinv[i] * si
+
+
+@wp.kernel
+def bicg_omega(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d)):
+    """omega = (t . s) / (t . t)."""
+    ts = slot_sum(acc, Q_PAP)
+    tt = slot_sum(acc, Q_YY)
+    om = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for c in range(3):
+        om[c] = safe_div(ts[c], tt[c])
+    sc[3] = om
+
+
+@wp.kernel
+def bicg_xr(sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3),
+            s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3),
+            kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3),
+            r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        return
+    al = v3(sc[2])
+    om = v3(sc[3])
+    x[i] = x[i] + wp.cw_mul(al, phat[i]) + wp.cw_mul(om, shat[i])
+    ri = s_[i] - wp.cw_mul(om, t_[i])
+    r[i] = ri
+    wp.atomic_add(acc, Q_RHR, i % 64, cw(rhat[i], ri))
+    wp.atomic_add(acc, Q_RR, i % 64, cw(ri, ri))
+
+
+@wp.kernel
+def bicg_check(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
+               tol: float, max_iter: int, stagnation: int, iters: wp.array(dtype=wp.int32),
+               cond: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
+    """rho_old = rho_new; rho_new = rhat . r; stop on tolerance, max_iter, breakdown or stagnation."""
+    rhr = slot_sum(acc, Q_RHR)
+    rr = slot_sum(acc, Q_RR)
+    sc[1] = sc[0]
+    sc[0] = rhr
+    worst = wp.float64(0.0)
+    bv = bb[0]
+    for c in range(3):
+        if bv[c] > wp.float64(0.0):
+            worst = wp.max(worst, wp.sqrt(rr[c] / bv[c]))
+    it = iters[0] + 1
+    iters[0] = it
+    rel[0] = worst
+    done = int(0)
+    if worst <= wp.float64(tol) or it >= max_iter:
+        done = 1
+    if stagnation != 0:
+        if worst < best[0]:
+            best[0] = worst
+        if it % 10 == 0:
+            if best[0] > wp.float64(0.99) * best[1]:
+                done = 1
+            best[1] = best[0]
+    if done != 0:
+        cond[0] = 0
