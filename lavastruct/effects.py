@@ -75,6 +75,11 @@ EFFECTS: tuple[Effect, ...] = (
     Effect("noslip.morris1997", "Morris, Fox & Zhu 1997, sec. 3 (mirrored wall velocity)",
            ("x", "v", "v_wall"), ("v",), ("boundary_state",)),
     Effect("periodic", "minimum-image neighbour search", ("x",), ("x",), ("wrap_and_check",)),
+    Effect("coupling.newton", "two-way rigid-body coupling, staggered (body particles as moving boundaries, "
+           "Bouscasse et al. 2013, Comput. Fluids 82:78 for the force sum; Newton SolverXPBD, Macklin et al. 2016)",
+           ("x", "v", "rho", "p", "mass", "mu"), ("x", "v", "v_wall"),
+           ("body_place", "body_loads", "body_viscous_implicit", "body_reduce", "body_apply", "body_status"),
+           (FieldSpec("body_force", "vec3", "N", "(Nbb,)", "fluid force on each body particle, world frame"),)),
     # lava physics (lavastruct/lava/): temperature, heat transfer, temperature- and strain-rate-dependent viscosity
     Effect("heat.temperature", "GPUSPH predictor-corrector applied to T (Zago et al. 2018)", ("dTdt",), ("T",),
            ("heat_predict", "heat_correct"),
@@ -150,6 +155,8 @@ def plan_effects(scene) -> EffectPlan:
         names.append(f"noslip.{s.noslip}")
     if scene.domain.periodic:
         names.append("periodic")
+    if getattr(scene, "body", None):
+        names.append("coupling.newton")
     names.extend(lava_effects(scene))
     disabled = set(scene.effects_disable)
     if "viscosity.morris1997" in disabled:

@@ -50,10 +50,21 @@ class Model:
     wall_nd: wp.array
     region: np.ndarray
     dynamic_boundary: int
+    body_id: wp.array | None = None  # int32 (N,): rigid body of body particles (the last rows), -1 otherwise
+    bodies: list = field(default_factory=list)  # build.bodies.BodyInfo per [[body]] (host data)
 
     @property
     def n_boundary(self) -> int:
         return self.n - self.n_fluid
+
+    @property
+    def n_body_particles(self) -> int:
+        return sum(b.n for b in self.bodies)
+
+    @property
+    def body_start(self) -> int:
+        """Index of the first body particle (they are the last rows)."""
+        return self.n - self.n_body_particles
 
 
 @dataclass
@@ -158,6 +169,9 @@ def build(scene, device: str = "cpu") -> tuple[Model, State]:
                   params=P, mass=f32(mass), kind=i32(parts.kind), v_wall=v3(parts.v_wall),
                   wall_nd=wp.array(parts.wall_nd.astype(np.float32), dtype=wp.vec4, device=device), region=parts.region,
                   dynamic_boundary=1 if s.boundary_model == "dynamic" else 0)
+    if parts.bodies:
+        model.body_id = i32(parts.body_id)
+        model.bodies = parts.bodies
     rho = parts.rho.astype(np.float32)
     p = parts.c0**2 * rho0 / scene.material.gamma * ((rho / rho0) ** scene.material.gamma - 1.0)
     state = State(x=v3(parts.x), v=v3(parts.v), rho=f32(rho), p=f32(p), xh=v3(parts.x), vh=v3(parts.v),
@@ -168,8 +182,8 @@ def build(scene, device: str = "cpu") -> tuple[Model, State]:
                   dt_log=f32(np.zeros(5)), health=wp.zeros(4, dtype=wp.int32, device=device),
                   vmax=wp.zeros(1, dtype=float, device=device))
     for spec in plan.fields:
-        if spec.name.startswith("cg_"):
-            continue  # owned by the linear solver, allocated there
+        if spec.name.startswith(("cg_", "body_")):
+            continue  # owned by the linear solver / the body coupling, allocated there
         if not hasattr(state, spec.name) and spec.name not in ("mass", "kind", "v_wall"):
             dtype = {"vec3": wp.vec3, "float32": float, "int32": wp.int32}[spec.dtype]
             state.extra[spec.name] = wp.zeros(n, dtype=dtype, device=device)

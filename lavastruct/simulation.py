@@ -59,6 +59,9 @@ class Simulation:
         self.scheme = "explicit" if s.scheme == "auto" else s.scheme
         self._graphs: dict[str, object] = {}
         self._use_graph = s.cuda_graph and wp.get_device(device).is_cuda
+        if any(getattr(e, "needs_host_dt", False) for e in self.extensions):
+            self._use_graph = False  # Newton's step takes dt on the host (coupling/newton_coupling.py)
+        self.coupling = next((e for e in self.extensions if hasattr(e, "sync_rows")), None)
         self._cost = {k: None for k in self.solvers}  # measured wall seconds per step
         self.steps_by_scheme = {k: 0 for k in self.solvers}
 
@@ -153,6 +156,9 @@ class Simulation:
             log.info("auto: switching to %s (%.3g vs %.3g wall s per simulated s)", best, rate[best], rate[self.scheme])
         self.scheme = best
 
+    def _frame_extra(self) -> dict:
+        return self.coupling.frame_arrays(self.state) if self.coupling is not None else {}
+
     # -- the run ---------------------------------------------------------------------------
     def run(self, out_dir: str | Path | None = None, progress: bool | None = None, t_end: float | None = None,
             max_steps: int | None = None) -> RunSummary:
@@ -165,7 +171,10 @@ class Simulation:
         if out_dir is not None:
             writer = RunWriter(Path(out_dir), self.model, scene_to_dict(self.scene), s.scheme)
             writer.write_static(self.state)
-            writer.write_frame(self.state, 0.0, 0, 0.0, self.scene.output.boundary)
+            if self.coupling is not None:
+                writer.write_bodies(self.coupling)
+                writer.append_bodies(self.coupling.sync_rows(0.0))
+            writer.write_frame(self.state, 0.0, 0, 0.0, self.scene.output.boundary, self._frame_extra())
         summary = RunSummary()
         bar = _progress(t_end, progress)
         wall0 = time.perf_counter()
@@ -190,8 +199,11 @@ class Simulation:
                 self._choose_scheme(chunk, n)
                 if writer is not None:
                     writer.append_diagnostics(self.diagnostics())
+                    if self.coupling is not None:
+                        writer.append_bodies(self.coupling.sync_rows(t))
                     if t >= next_out * (1 - 1e-9) or t >= t_end * (1 - 1e-9):
-                        writer.write_frame(self.state, t, self.steps(), dt, self.scene.output.boundary)
+                        writer.write_frame(self.state, t, self.steps(), dt, self.scene.output.boundary,
+                                           self._frame_extra())
                         if self.scene.output.checkpoint:
                             write_checkpoint(writer.dir / "checkpoint.h5", self.state, t, self.steps(), dt)
                         while next_out <= t:

@@ -38,6 +38,8 @@ class Particles:
     c0: float
     B: float
     fluid_height: float
+    body_id: np.ndarray | None = None  # (N,) int32: body index of body particles (the last rows), -1 otherwise
+    bodies: list | None = None  # build.bodies.BodyInfo of each [[body]], with its particles
 
     @property
     def n(self) -> int:
@@ -86,6 +88,15 @@ def build_particles(scene) -> Particles:
         dmin = np.full(len(pts), np.inf)
         which = np.zeros(len(pts), int)
 
+    dfl = dmin  # distance that keeps fluid out: static solids and rigid bodies
+    bodies = []
+    if getattr(scene, "body", None):
+        from .bodies import bodies_sdf, make_bodies, sample_bodies
+
+        bodies = make_bodies(scene)
+        sample_bodies(bodies, dp, layers)
+        dfl = np.minimum(dmin, bodies_sdf(bodies, pts))
+
     in_domain = np.all((pts >= lo) & (pts <= hi), axis=1)
     fluid_mask = np.zeros(len(pts), bool)
     region = np.full(len(pts), -1, int)
@@ -96,7 +107,7 @@ def build_particles(scene) -> Particles:
         else:
             v, fc = load_mesh(f.file, f.scale, f.translate, f"fluid[{k}].file")
             m = mesh_sdf(v, fc, pts) < 0.0
-        m &= in_domain & (dmin >= 0.5 * dp * (1 - 1e-6)) & ~fluid_mask
+        m &= in_domain & (dfl >= 0.5 * dp * (1 - 1e-6)) & ~fluid_mask
         if not m.any():
             raise SceneError(f"fluid[{k}]: the region holds no particle at dp = {dp} m (outside the domain, inside a "
                              f"solid, or smaller than dp)")
@@ -154,9 +165,14 @@ def build_particles(scene) -> Particles:
         wall_nd[nf:, :3] = grad / np.maximum(nrm, 1e-12)
         wall_nd[nf:, 3] = -dmin[bnd_mask]
     reg = np.concatenate([reg_f, -1 - which[bnd_mask]])
-    return Particles(x=x, v=v, rho=np.concatenate([rho_f, rho_b]), kind=kind, v_wall=vw, region=reg,
-                     wall_nd=wall_nd, n_fluid=nf,
-                     c0=c0, B=B, fluid_height=height)
+    parts = Particles(x=x, v=v, rho=np.concatenate([rho_f, rho_b]), kind=kind, v_wall=vw, region=reg,
+                      wall_nd=wall_nd, n_fluid=nf,
+                      c0=c0, B=B, fluid_height=height)
+    if bodies:
+        from .bodies import append_body_particles
+
+        append_body_particles(parts, bodies, xf, elev_f, up, gmag, scene, len(solids))
+    return parts
 
 
 def _union_sdf(solids, pts):

@@ -23,6 +23,11 @@ import numpy as np
 
 FORMAT_VERSION = 1
 
+#: time series of /bodies/<name>: (name, width, dtype), one row per host sync
+_BODY_ROWS = (("t", 1, "f8"), ("force", 3, "f8"), ("torque_com", 3, "f8"), ("torque_base", 3, "f8"),
+              ("p_max", 1, "f8"), ("impulse", 3, "f8"), ("pose", 7, "f8"), ("velocity", 6, "f8"),
+              ("status", 1, "i4"))
+
 
 class RunWriter:
     def __init__(self, out_dir: Path, model, scene_dict: dict, scheme: str):
@@ -62,7 +67,8 @@ class RunWriter:
         self.f.create_dataset("boundary/x", data=x[self.model.n_fluid:].astype(np.float32))
         self.f.flush()
 
-    def write_frame(self, state, t: float, step: int, dt: float, with_boundary: bool = False) -> int:
+    def write_frame(self, state, t: float, step: int, dt: float, with_boundary: bool = False,
+                    extra: dict | None = None) -> int:
         nf = self.model.n_fluid
         g = self.frames.create_group(f"{self.n_frames:06d}")
         g.attrs["t"] = t
@@ -79,6 +85,8 @@ class RunWriter:
                 self._fields[name] = 3 if data.ndim == 2 else 1
         if with_boundary:
             g.create_dataset("boundary_p", data=state.p.numpy()[nf:])
+        for name, data in (extra or {}).items():  # e.g. body_p, body_force, body_pose of the body coupling
+            g.create_dataset(name, data=data)
         self.frame_times.append(t)
         self.n_frames += 1
         self.f.flush()
@@ -92,6 +100,45 @@ class RunWriter:
             d = self.diag[k]
             d.resize((d.shape[0] + 1,))
             d[-1] = float(v)
+
+    def write_bodies(self, coupling):
+        """Static part of /bodies (README "Rigid bodies"); rows are appended by append_bodies."""
+        g = self.f.create_group("bodies")
+        g.attrs["names"] = json.dumps([b.name for b in coupling.bodies])
+        g.attrs["n_body_particles"] = coupling.nbb
+        g.attrs["substeps"] = coupling.substeps
+        g.attrs["relaxation"] = coupling.relax
+        for b in coupling.bodies:
+            h = g.create_group(b.name)
+            h.attrs["kind"] = b.kind
+            h.attrs["mode"] = b.mode
+            h.attrs["mass"] = float(b.mass)
+            h.attrs["com0"] = np.asarray(b.com0, float)
+            h.attrs["half_extents"] = np.asarray(b.half_extents, float)
+            h.attrs["bounds"] = np.asarray(b.bounds, float)
+            h.attrs["base_point"] = np.asarray(b.base_point, float)
+            h.attrs["base_axis"] = np.asarray(b.base_axis, float)
+            h.attrs["first_particle"] = int(b.first)
+            h.attrs["n_particles"] = int(b.n)
+            h.attrs["break_force"] = float(b.cfg.break_force)
+            h.create_dataset("particle_index", data=np.arange(b.first, b.first + b.n, dtype=np.int32))
+            h.create_dataset("x_local", data=b.x_local.astype(np.float32))
+            h.create_dataset("normal_local", data=b.normal_local.astype(np.float32))
+            h.create_dataset("depth", data=b.depth.astype(np.float32))
+            for name, width, dtype in _BODY_ROWS:
+                shape, maxshape = ((0,), (None,)) if width == 1 else ((0, width), (None, width))
+                h.create_dataset(name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=(256,) + shape[1:])
+        self._body_names = [b.name for b in coupling.bodies]
+        self.f.flush()
+
+    def append_bodies(self, rows: dict):
+        """One row per body (arrays with the body as first axis) for every /bodies/<name> series."""
+        for k, name in enumerate(self._body_names):
+            h = self.f["bodies"][name]
+            for key, width, _ in _BODY_ROWS:
+                d = h[key]
+                d.resize((d.shape[0] + 1,) + d.shape[1:])
+                d[-1] = rows[key][k]
 
     def set_attr(self, key: str, value):
         self.f.attrs[key] = value

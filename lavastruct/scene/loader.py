@@ -199,6 +199,9 @@ def _semantic_checks(scene: S.Scene, scene_dir: Path, errors: list[str]) -> None
                 errors.append(f"boundary[{k}].open_faces: expected faces among -x,+x,-y,+y,-z,+z, got {face!r}")
         if b.type == "plane" and sum(c * c for c in b.normal) == 0:
             errors.append(f"boundary[{k}].normal: expected a non-zero vector")
+    names = set()
+    for k, b in enumerate(scene.body):
+        _body_checks(b, f"body[{k}]", scene_dir, errors, names)
     known = set(_effect_names())
     for e in scene.effects_disable:
         if e not in known:
@@ -208,6 +211,23 @@ def _semantic_checks(scene: S.Scene, scene_dir: Path, errors: list[str]) -> None
 def _effect_names():
     from ..effects import EFFECTS
     return [e.name for e in EFFECTS if e.optional]
+
+
+def _body_checks(b, where: str, scene_dir: Path, errors: list[str], names: set) -> None:
+    if not b.name or "/" in b.name or b.name in (".", ".."):
+        errors.append(f"{where}.name: expected a non-empty name without '/', got {b.name!r}")
+    elif b.name in names:
+        errors.append(f"{where}.name: duplicate body name {b.name!r}")
+    names.add(b.name)
+    if b.type == "box":
+        if len(b.size) != 3 or any(not c > 0 for c in b.size):
+            errors.append(f"{where}.size: type 'box' needs size, 3 numbers > 0 (m), got {b.size}")
+    elif b.type == "mesh":
+        _region_checks(b, where, scene_dir, errors)
+    if (b.density > 0) == (b.mass > 0):
+        errors.append(f"{where}: give exactly one of density (kg/m^3) or mass (kg), > 0")
+    if sum(c * c for c in b.base_axis) == 0:
+        errors.append(f"{where}.base_axis: expected a non-zero vector")
 
 
 def _region_checks(r, where: str, scene_dir: Path, errors: list[str]) -> None:

@@ -168,6 +168,13 @@ def morris_coefficient(mu_ij: float, m_j: float, rho_i: float, rho_j: float, f: 
 
 
 @wp.func
+def pressure_pair_force(m_i: float, m_j: float, p_i: float, rho_i: float, p_j: float, rho_j: float, grad: wp.vec3):
+    """Force on i from j of the symmetric pressure term (Monaghan 1992, eq. 3.3) [N]:
+    -m_i m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij; antisymmetric in i, j (grad_j W_ji = -grad_i W_ij)."""
+    return -m_i * m_j * (p_i / (rho_i * rho_i) + p_j / (rho_j * rho_j)) * grad
+
+
+@wp.func
 def image_shift(k: int, x: wp.vec3, P: SphParams):
     """Translation of periodic image k (of P.n_images) of point x; w = 0 if the image is not needed.
 

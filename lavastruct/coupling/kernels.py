@@ -1,0 +1,238 @@
+"""Warp kernels of the fluid - rigid body coupling (no Newton import here).
+
+Body particles are the last rows of the particle arrays, from ``start``; local row b
+(0..Nbb-1) is global row start + b. Per body particle: body_of int32 (Nbb,), x_rel vec3 (Nbb,)
+[m] position in the body frame relative to the COM, n_loc vec3 (Nbb,) outward normal in the
+body frame, depth float32 (Nbb,) [m]. Per body (Nbody,): poses as wp.transform (Newton's body_q,
+frame origin + quaternion), body_com vec3 [m] (body frame), body_qd spatial vector (linear COM
+velocity [m/s], angular velocity [rad/s]), world frame.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..sph.kernels import FLUID, SphParams, image_shift, morris_coefficient, pair_viscosity, pressure_pair_force, \
+    wendland_f
+
+
+@wp.kernel
+def body_half_pose(body_q: wp.array(dtype=wp.transform), body_qd: wp.array(dtype=wp.spatial_vector),
+                   body_com: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float), frac: float,
+                   out: wp.array(dtype=wp.transform)):
+    """Pose advanced by frac * dt with the current velocities (COM moves by v frac dt, the
+    orientation by the rotation w frac dt): the body pose of the fluid's half step n*."""
+    k = wp.tid()
+    X = body_q[k]
+    q = wp.transform_get_rotation(X)
+    c = wp.transform_point(X, body_com[k])
+    qd = body_qd[k]
+    v = wp.vec3(qd[0], qd[1], qd[2])
+    w = wp.vec3(qd[3], qd[4], qd[5])
+    h = frac * dt[0]
+    c2 = c + v * h
+    q2 = q
+    wn = wp.length(w)
+    if wn > 0.0:
+        q2 = wp.normalize(wp.mul(wp.quat_from_axis_angle(w / wn, wn * h), q))
+    out[k] = wp.transform(c2 - wp.quat_rotate(q2, body_com[k]), q2)
+
+
+@wp.kernel
+def body_place(P: SphParams, pose: wp.array(dtype=wp.transform), body_qd: wp.array(dtype=wp.spatial_vector),
+               body_com: wp.array(dtype=wp.vec3), body_of: wp.array(dtype=wp.int32), x_rel: wp.array(dtype=wp.vec3),
+               n_loc: wp.array(dtype=wp.vec3), depth: wp.array(dtype=float), start: int,
+               x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), v_wall: wp.array(dtype=wp.vec3),
+               wall_nd: wp.array(dtype=wp.vec4)):
+    """Body particles from the body pose: x = c + R x_rel (wrapped along periodic axes), rigid
+    velocity v_wall = v_c + w x (x - c) (also written to v, the velocity the fluid sees before
+    the no-slip pass), surface normal R n_loc and depth for the no-slip mirror."""
+    b = wp.tid()
+    k = body_of[b]
+    X = pose[k]
+    q = wp.transform_get_rotation(X)
+    c = wp.transform_point(X, body_com[k])
+    r = wp.quat_rotate(q, x_rel[b])
+    xi = c + r
+    for d in range(3):
+        if P.periodic[d] != 0:
+            length = P.hi[d] - P.lo[d]
+            if xi[d] < P.lo[d]:
+                xi[d] = xi[d] + length
+            elif xi[d] >= P.hi[d]:
+                xi[d] = xi[d] - length
+    qd = body_qd[k]
+    vel = wp.vec3(qd[0], qd[1], qd[2]) + wp.cross(wp.vec3(qd[3], qd[4], qd[5]), r)
+    i = start + b
+    x[i] = xi
+    v[i] = vel
+    v_wall[i] = vel
+    nw = wp.quat_rotate(q, n_loc[b])
+    wall_nd[i] = wp.vec4(nw[0], nw[1], nw[2], depth[b])
+
+
+@wp.kernel
+def body_loads(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+               rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
+               kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
+               start: int, include_viscosity: int, force: wp.array(dtype=wp.vec3)):
+    """Fluid force on body particle b: minus the force b exerts on its fluid neighbours j in
+    ``fluid_rates`` (same pair terms, same kernel gradient):
+      pressure  f_b = sum_j -m_b m_j (p_b/rho_b^2 + p_j/rho_j^2) grad_b W_bj   (Monaghan 1992)
+      viscous   f_b += sum_j m_j K_jb (v_j - v_b)   (Morris 1997; K_jb with the fluid's mu_j for
+                the pair, as fluid_rates does for wall neighbours; only if include_viscosity)."""
+    tid = wp.tid()
+    i = start + tid
+    xi = x[i]
+    mi = mass[i]
+    pi = p[i]
+    rhoi = rho[i]
+    vi = v[i]
+    acc = wp.vec3(0.0, 0.0, 0.0)
+    sup2 = P.support * P.support
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if kind[j] != FLUID or active[j] == 0:
+                continue
+            rij = xq - x[j]
+            r2 = wp.dot(rij, rij)
+            if r2 >= sup2 or r2 == 0.0:
+                continue
+            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+            mj = mass[j]
+            acc += pressure_pair_force(mi, mj, pi, rhoi, p[j], rho[j], f * rij)
+            if include_viscosity != 0:
+                kjb = morris_coefficient(pair_viscosity(mu[j], mu[j], P), mi, rho[j], rhoi, f, r2, P.eta2)
+                acc += mj * kjb * (v[j] - vi)
+    force[tid] = acc
+
+
+@wp.kernel
+def body_viscous_implicit(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+                          mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                          active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
+                          v_fluid: wp.array(dtype=wp.vec3), v_wall_stage: wp.array(dtype=wp.vec3), start: int,
+                          force: wp.array(dtype=wp.vec3)):
+    """Semi-implicit scheme: the viscous force the fluid received from body particle b in the
+    corrector's implicit solve, f_b += sum_j m_j K_jb (u_j^(n+1) - u_b), with K_jb at the n*
+    positions/densities (x, rho = xh, rhoh), the fluid's new velocity u^(n+1) (v_fluid) and the
+    wall velocity the solve used (v_wall_stage = vh). Exact up to the CG residual."""
+    tid = wp.tid()
+    i = start + tid
+    xi = x[i]
+    mi = mass[i]
+    rhoi = rho[i]
+    vi = v_wall_stage[i]
+    acc = wp.vec3(0.0, 0.0, 0.0)
+    sup2 = P.support * P.support
+    for k in range(P.n_images):
+        s4 = image_shift(k, xi, P)
+        if s4[3] == 0.0:
+            continue
+        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
+        q = wp.hash_grid_query(grid, xq, P.support)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if kind[j] != FLUID or active[j] == 0:
+                continue
+            rij = xq - x[j]
+            r2 = wp.dot(rij, rij)
+            if r2 >= sup2 or r2 == 0.0:
+                continue
+            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+            kjb = morris_coefficient(pair_viscosity(mu[j], mu[j], P), mi, rho[j], rhoi, f, r2, P.eta2)
+            acc += mass[j] * kjb * (v_fluid[j] - vi)
+    force[tid] = force[tid] + acc
+
+
+@wp.kernel
+def body_reduce(force: wp.array(dtype=wp.vec3), x: wp.array(dtype=wp.vec3), p: wp.array(dtype=float),
+                body_of: wp.array(dtype=wp.int32), start: int, pose: wp.array(dtype=wp.transform),
+                body_com: wp.array(dtype=wp.vec3), base_point: wp.array(dtype=wp.vec3), P: SphParams,
+                F: wp.array(dtype=wp.vec3), T_com: wp.array(dtype=wp.vec3), T_base: wp.array(dtype=wp.vec3),
+                p_max: wp.array(dtype=float)):
+    """Per body: F = sum f_b, T_com = sum (x_b - c) x f_b about the COM c of the pose the loads
+    were computed at, T_base = sum (x_b - base_point) x f_b; p_max = max p_b (running)."""
+    b = wp.tid()
+    k = body_of[b]
+    c = wp.transform_point(pose[k], body_com[k])
+    fb = force[b]
+    xb = x[start + b]
+    r = xb - c
+    # periodic axes: use the minimum image of the arm (particles are wrapped, the COM is not)
+    rb = xb - base_point[k]
+    for d in range(3):
+        if P.periodic[d] != 0:
+            length = P.hi[d] - P.lo[d]
+            r[d] = r[d] - length * wp.round(r[d] / length)
+            rb[d] = rb[d] - length * wp.round(rb[d] / length)
+    wp.atomic_add(F, k, fb)
+    wp.atomic_add(T_com, k, wp.cross(r, fb))
+    wp.atomic_add(T_base, k, wp.cross(rb, fb))
+    wp.atomic_max(p_max, k, p[start + b])
+
+
+@wp.kernel
+def body_apply(F: wp.array(dtype=wp.vec3), T: wp.array(dtype=wp.vec3), relax: float, dt: wp.array(dtype=float),
+               dynamic: wp.array(dtype=wp.int32), joint: wp.array(dtype=wp.int32), break_force: wp.array(dtype=float),
+               F_app: wp.array(dtype=wp.vec3), T_app: wp.array(dtype=wp.vec3), impulse: wp.array(dtype=wp.vec3),
+               released: wp.array(dtype=wp.int32), joint_enabled: wp.array(dtype=wp.bool),
+               body_f0: wp.array(dtype=wp.spatial_vector), body_f1: wp.array(dtype=wp.spatial_vector)):
+    """Wrench for Newton: applied = w F + (1 - w) applied_previous (w = relax), [f, tau] in the
+    world frame at the COM (Newton's body_f, both states); impulse += F dt every step; a jointed
+    body is released (joint disabled) once |F| > break_force > 0."""
+    k = wp.tid()
+    f = F[k]
+    t = T[k]
+    fa = relax * f + (1.0 - relax) * F_app[k]
+    ta = relax * t + (1.0 - relax) * T_app[k]
+    F_app[k] = fa
+    T_app[k] = ta
+    impulse[k] = impulse[k] + f * dt[0]
+    w = wp.spatial_vector(fa[0], fa[1], fa[2], ta[0], ta[1], ta[2])
+    if dynamic[k] == 0:
+        w = wp.spatial_vector(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    body_f0[k] = w
+    body_f1[k] = w
+    j = joint[k]
+    if j >= 0 and break_force[k] > 0.0 and released[k] == 0:
+        if wp.length(f) > break_force[k]:
+            joint_enabled[j] = False
+            released[k] = 1
+
+
+@wp.kernel
+def body_copy_state(src_q: wp.array(dtype=wp.transform), src_qd: wp.array(dtype=wp.spatial_vector),
+                    dst_q: wp.array(dtype=wp.transform), dst_qd: wp.array(dtype=wp.spatial_vector)):
+    k = wp.tid()
+    dst_q[k] = src_q[k]
+    dst_qd[k] = src_qd[k]
+
+
+@wp.kernel
+def body_status(body_q: wp.array(dtype=wp.transform), body_com: wp.array(dtype=wp.vec3),
+                com0: wp.array(dtype=wp.vec3), quat0: wp.array(dtype=wp.quat), up: wp.vec3, slide: float,
+                cos_topple: float, released: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32)):
+    """status (sticky maximum): 3 released, 2 toppled (the body's up direction tilted by more
+    than the topple angle), 1 slid (COM moved more than ``slide`` normal to gravity), 0."""
+    k = wp.tid()
+    X = body_q[k]
+    c = wp.transform_point(X, body_com[k])
+    d = c - com0[k]
+    dh = d - wp.dot(d, up) * up
+    q = wp.transform_get_rotation(X)
+    u = wp.quat_rotate(wp.mul(q, wp.quat_inverse(quat0[k])), up)
+    s = int(0)
+    if wp.length(dh) > slide:
+        s = 1
+    if wp.dot(u, up) < cos_topple:
+        s = 2
+    if released[k] != 0:
+        s = 3
+    status[k] = wp.max(status[k], s)

@@ -1,0 +1,280 @@
+"""Two-way coupling with Newton rigid bodies (effect ``coupling.newton``), staggered.
+
+Every fluid step (hooks of :class:`lavastruct.solve.integrators.Extension`):
+  predict   body pose of the half step n*: COM + v dt/2, orientation rotated by w dt/2; body
+            particles placed from it into the stage-1 arrays (xh, vh), with the rigid velocity
+            v + w x r as v_wall (the boundary pass, the viscous term and the semi-implicit
+            right-hand side read it) and their surface normals rotated.
+  after_rates(stage 1)
+            per body particle the fluid force of the corrector stage: pressure (and, explicit
+            scheme, viscous) pair terms equal and opposite to what its fluid neighbours
+            received in fluid_rates (kernels.body_loads).
+  correct   semi-implicit scheme: add the viscous force of the corrector's implicit solve
+            (u^(n+1) of the fluid, the wall velocities and K_ij at n* that the solve used);
+            sum per body into force and torque about the COM; relax; write Newton's
+            state.body_f ([f, tau], world frame); Newton SolverXPBD advances the bodies by dt in
+            ``coupling.substeps`` substeps (contacts with the static shapes and each other); body
+            particles placed from the new poses into x, v for the next step; status updated.
+
+Momentum: with relaxation 1 the body receives dt * F(n*) and the fluid -dt * F(n*) in the same
+step, so fluid + body momentum changes only by gravity and the reactions of static walls.
+
+Stability of the staggered scheme (added mass): in a weakly compressible fluid the force a
+body motion creates within one step is acoustic, not the incompressible added mass: a body
+velocity change du raises the pressure on its wetted area A by rho_f c du (acoustic impedance),
+so one step feeds back a force rho_f c A du for a time dt, i.e. an added mass
+m_a = rho_f c dt A (van Brummelen 2009, J. Appl. Mech. 76:021206: for compressible flow the
+added-mass operator scales with dt). The explicit exchange is stable while m_a < 2 m / w, i.e.
+with dt = C2 h / c and m = rho_s A L (L the body's thickness normal to A):
+    rho_s / rho_f > w C2 h / (2 L)     (relaxation w; C2 = 0.25, h = 1.3 dp: 0.16 w dp / L).
+A body four dp thick is stable down to density ratio 0.04; the incompressible added mass
+(order rho_f A L_fluid, which makes light bodies unstable in incompressible partitioned
+schemes) never enters one step. Under-relaxation w < 1 lowers the bound further and damps
+the pressure noise on very light bodies (at the cost of lagging the load by ~1/w steps and
+breaking exact momentum exchange); substeps only refine the contact / joint dynamics.
+
+Limits: Newton's step takes dt on the host, so ``correct`` reads state.dt (one float) per
+step: coupled scenes are not captured in CUDA graphs (``needs_host_dt``). Dummy boundaries
+extrapolate wall pressure with gravity only (no body-acceleration term of Adami et al. eq. 27).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..solve.integrators import Extension
+from . import kernels as K
+
+STATUS = {0: "in place", 1: "slid", 2: "toppled", 3: "released"}
+
+
+class NewtonCoupling(Extension):
+    needs_host_dt = True
+
+    def __init__(self, model, state):
+        import newton
+
+        self.model, self.state = model, state
+        scene = model.scene
+        c = scene.coupling
+        self.cfg = c
+        dev = model.device
+        self.bodies = model.bodies
+        nb = len(self.bodies)
+        self.nb = nb
+        self.nbb = model.n_body_particles
+        self.start = model.body_start
+        self.relax = float(c.relaxation)
+        self.substeps = int(c.substeps)
+
+        builder = newton.ModelBuilder(gravity=tuple(float(g) for g in scene.gravity))
+        self.joint_of = []
+        for b in self.bodies:
+            cfg = newton.ModelBuilder.ShapeConfig(density=float(b.density), mu=float(b.cfg.friction),
+                                                  restitution=float(b.cfg.restitution))
+            X = wp.transform(wp.vec3(*b.com0), wp.quat(*b.quat0))
+            j = -1
+            if b.mode == "jointed":
+                idx = builder.add_link(xform=X, label=b.name)
+                j = builder.add_joint_fixed(-1, idx, parent_xform=X, child_xform=wp.transform_identity())
+                builder.add_articulation([j])
+            else:
+                idx = builder.add_body(xform=X, is_kinematic=(b.mode == "fixed"), label=b.name)
+            assert idx == b.index
+            self.joint_of.append(j)
+            if b.shape == "box":
+                e = b.half_extents
+                builder.add_shape_box(idx, hx=float(e[0]), hy=float(e[1]), hz=float(e[2]), cfg=cfg)
+            else:
+                mesh = newton.Mesh(b.vertices.astype(np.float32), b.faces.astype(np.int32).flatten())
+                builder.add_shape_mesh(idx, mesh=mesh, cfg=cfg)
+        self.n_static = self._static_shapes(builder, newton) if nb else 0
+        self.nm = builder.finalize(device=dev)
+        self.s0, self.s1 = self.nm.state(), self.nm.state()
+        qd = np.zeros((nb, 6), np.float32)
+        qd[:, :3] = [b.cfg.velocity for b in self.bodies]
+        self.s0.body_qd.assign(qd)
+        self.s1.body_qd.assign(qd)
+        self.solver = newton.solvers.SolverXPBD(self.nm, iterations=int(c.iterations))
+        self.collide = self.n_static > 0 or nb > 1
+        if self.collide:
+            self.pipeline = newton.CollisionPipeline(self.nm)
+            self.contacts = self.pipeline.contacts()
+        else:
+            self.pipeline = self.contacts = None
+
+        com_n = self.nm.body_com.numpy()
+        self.mass = np.array([b.mass for b in self.bodies])
+        body_of = np.concatenate([np.full(b.n, b.index, np.int32) for b in self.bodies])
+        x_rel = np.concatenate([b.x_local - com_n[b.index] for b in self.bodies])
+        n_loc = np.concatenate([b.normal_local for b in self.bodies])
+        depth = np.concatenate([b.depth for b in self.bodies])
+
+        def v3(a):
+            return wp.array(np.asarray(a, np.float32).reshape(-1, 3), dtype=wp.vec3, device=dev)
+
+        def i32(a):
+            return wp.array(np.asarray(a, np.int32), dtype=wp.int32, device=dev)
+
+        self.body_of, self.x_rel, self.n_loc = i32(body_of), v3(x_rel), v3(n_loc)
+        self.depth = wp.array(depth.astype(np.float32), dtype=float, device=dev)
+        self.body_force = wp.zeros(self.nbb, dtype=wp.vec3, device=dev)
+        z3 = lambda: wp.zeros(nb, dtype=wp.vec3, device=dev)  # noqa: E731
+        self.F, self.T_com, self.T_base, self.F_app, self.T_app, self.impulse = z3(), z3(), z3(), z3(), z3(), z3()
+        self.p_max = wp.full(nb, -1e30, dtype=float, device=dev)
+        self.base_point = v3([b.base_point for b in self.bodies])
+        self.com0 = v3([b.com0 for b in self.bodies])
+        self.quat0 = wp.array(np.array([b.quat0 for b in self.bodies], np.float32), dtype=wp.quat, device=dev)
+        self.dynamic = i32([0 if b.mode == "fixed" else 1 for b in self.bodies])
+        self.joint = i32(self.joint_of)
+        self.break_force = wp.array(np.array([b.cfg.break_force for b in self.bodies], np.float32), dtype=float,
+                                    device=dev)
+        self.released = wp.zeros(nb, dtype=wp.int32, device=dev)
+        self.status = wp.zeros(nb, dtype=wp.int32, device=dev)
+        self.half_pose = wp.zeros(nb, dtype=wp.transform, device=dev)
+        g = np.asarray(scene.gravity, float)
+        up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+        self.up = wp.vec3(*up)
+        self.slide = float(c.slide_distance if c.slide_distance > 0 else 0.5 * model.dp)
+        self.cos_topple = float(math.cos(math.radians(c.topple_angle)))
+        self.joint_enabled = self.nm.joint_enabled if self.nm.joint_enabled is not None else \
+            wp.zeros(1, dtype=wp.bool, device=dev)
+        # initial placement (pose at t = 0) into both stages
+        self._place(self.s0.body_q, state.x, state.v)
+        self._place(self.s0.body_q, state.xh, state.vh)
+
+    # -- Newton scene --------------------------------------------------------------------
+    def _static_shapes(self, builder, newton) -> int:
+        """Static shapes for the scene's boundaries (ground and walls the bodies rest on)."""
+        c, scene = self.cfg, self.model.scene
+        cfg = newton.ModelBuilder.ShapeConfig(mu=float(c.ground_friction), restitution=0.0)
+        n = 0
+        if c.ground_plane:
+            builder.add_ground_plane(height=float(c.ground_height), cfg=cfg)
+            n += 1
+        if not c.static_shapes:
+            return n
+        t = scene.solver.boundary_layers * scene.solver.dp
+
+        def box(lo, hi):
+            lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+            ctr, e = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            builder.add_shape_box(-1, xform=wp.transform(wp.vec3(*ctr), wp.quat_identity()), hx=float(e[0]),
+                                  hy=float(e[1]), hz=float(e[2]), cfg=cfg)
+
+        for bd in scene.boundary:
+            if bd.type == "plane":
+                nrm = np.asarray(bd.normal, float)
+                nrm /= np.linalg.norm(nrm)
+                if nrm[2] > 1 - 1e-6:
+                    builder.add_ground_plane(height=float(bd.point[2]), cfg=cfg)
+                    n += 1
+            elif bd.type == "box":
+                box(bd.lo, bd.hi)
+                n += 1
+            elif bd.type == "tank":
+                lo, hi = np.asarray(bd.lo, float), np.asarray(bd.hi, float)
+                for face in ("-x", "+x", "-y", "+y", "-z", "+z"):
+                    if face in bd.open_faces:
+                        continue
+                    k = "xyz".index(face[1])
+                    blo, bhi = lo - t, hi + t
+                    if face[0] == "-":
+                        bhi = bhi.copy()
+                        bhi[k] = lo[k]
+                    else:
+                        blo = blo.copy()
+                        blo[k] = hi[k]
+                    box(blo, bhi)
+                    n += 1
+        return n
+
+    # -- hooks ---------------------------------------------------------------------------
+    def _place(self, pose, x, v):
+        m = self.model
+        wp.launch(K.body_place, dim=self.nbb, device=m.device,
+                  inputs=[m.params, pose, self.s0.body_qd, self.nm.body_com, self.body_of, self.x_rel, self.n_loc,
+                          self.depth, self.start],
+                  outputs=[x, v, m.v_wall, m.wall_nd])
+
+    def predict(self, solver):
+        m, st = self.model, self.state
+        wp.launch(K.body_half_pose, dim=self.nb, device=m.device,
+                  inputs=[self.s0.body_q, self.s0.body_qd, self.nm.body_com, st.dt, 0.5], outputs=[self.half_pose])
+        self._place(self.half_pose, st.xh, st.vh)
+
+    def after_rates(self, solver, stage: int):
+        if stage != 1:
+            return
+        m, st = self.model, self.state
+        x, v, rho, p = solver.stage_arrays(1)
+        visc = 1 if (solver.name == "explicit" and getattr(solver, "viscous", 0)) else 0
+        wp.launch(K.body_loads, dim=self.nbb, device=m.device,
+                  inputs=[solver.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, st.mu, self.start, visc],
+                  outputs=[self.body_force])
+
+    def correct(self, solver):
+        m, st = self.model, self.state
+        dev = m.device
+        if solver.name == "semi_implicit" and getattr(solver, "viscous", False):
+            wp.launch(K.body_viscous_implicit, dim=self.nbb, device=dev,
+                      inputs=[solver.grid.id, m.params, st.xh, st.rhoh, m.mass, m.kind, st.active, st.mu, st.v, st.vh,
+                              self.start],
+                      outputs=[self.body_force])
+        self.F.zero_()
+        self.T_com.zero_()
+        self.T_base.zero_()
+        wp.launch(K.body_reduce, dim=self.nbb, device=dev,
+                  inputs=[self.body_force, st.xh, st.ph, self.body_of, self.start, self.half_pose, self.nm.body_com,
+                          self.base_point, m.params],
+                  outputs=[self.F, self.T_com, self.T_base, self.p_max])
+        wp.launch(K.body_apply, dim=self.nb, device=dev,
+                  inputs=[self.F, self.T_com, self.relax, st.dt, self.dynamic, self.joint, self.break_force],
+                  outputs=[self.F_app, self.T_app, self.impulse, self.released, self.joint_enabled,
+                           self.s0.body_f, self.s1.body_f])
+        dt = float(st.dt.numpy()[0]) / self.substeps  # Newton takes dt on the host (see module doc)
+        for _ in range(self.substeps):
+            if self.collide:
+                self.pipeline.collide(self.s0, self.contacts)
+            self.solver.step(self.s0, self.s1, None, self.contacts, dt)
+            wp.launch(K.body_copy_state, dim=self.nb, device=dev, inputs=[self.s1.body_q, self.s1.body_qd],
+                      outputs=[self.s0.body_q, self.s0.body_qd])
+        wp.launch(K.body_status, dim=self.nb, device=dev,
+                  inputs=[self.s0.body_q, self.nm.body_com, self.com0, self.quat0, self.up, self.slide,
+                          self.cos_topple, self.released], outputs=[self.status])
+        self._place(self.s0.body_q, st.x, st.v)
+
+    # -- host side (syncs, output) ---------------------------------------------------------
+    def poses(self) -> np.ndarray:
+        """(Nbody, 7): COM position and quaternion xyzw, world frame."""
+        q = self.s0.body_q.numpy().astype(np.float64)
+        com = self.nm.body_com.numpy().astype(np.float64)
+        out = np.zeros((self.nb, 7))
+        for k in range(self.nb):
+            quat = q[k, 3:7]
+            out[k, :3] = q[k, :3] + _rotate(quat, com[k])
+            out[k, 3:] = quat
+        return out
+
+    def sync_rows(self, t: float) -> dict:
+        """One row per body for /bodies/<name> (read at a host sync; resets p_max)."""
+        rows = dict(t=np.full(self.nb, t), force=self.F.numpy(), torque_com=self.T_com.numpy(),
+                    torque_base=self.T_base.numpy(), p_max=np.maximum(self.p_max.numpy(), 0.0),
+                    impulse=self.impulse.numpy(), pose=self.poses(), velocity=self.s0.body_qd.numpy(),
+                    status=self.status.numpy())
+        self.p_max.fill_(-1e30)
+        return rows
+
+    def frame_arrays(self, state) -> dict:
+        s = self.start
+        return dict(body_p=state.p.numpy()[s:s + self.nbb], body_force=self.body_force.numpy(),
+                    body_pose=self.poses().astype(np.float32))
+
+
+def _rotate(q, v):
+    x, y, z, w = q
+    u = np.array([x, y, z])
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
