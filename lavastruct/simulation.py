@@ -199,6 +199,9 @@ class Simulation:
                 self._choose_scheme(chunk, n)
                 if writer is not None:
                     writer.append_diagnostics(self.diagnostics())
+                    if "semi_implicit" in self.solvers:
+                        for it, res in self.solvers["semi_implicit"].linear.read_history():
+                            writer.append_diagnostics({"solve_iterations": it, "solve_residual": res})
                     if self.coupling is not None:
                         writer.append_bodies(self.coupling.sync_rows(t))
                     if t >= next_out * (1 - 1e-9) or t >= t_end * (1 - 1e-9):

@@ -96,6 +96,9 @@ class ViscousSolver:
         self.best = wp.zeros(2, dtype=wp.float64, device=dev)
         #: [solves, iterations, max iterations, not converged, last rel. residual, max rel. residual]
         self.stats = wp.zeros(6, dtype=wp.float64, device=dev)
+        #: per-solve (iterations, relative residual), a ring of 2 solves x 4 sync intervals
+        self.history = wp.zeros((8 * model.scene.solver.sync_interval + 8, 2), dtype=wp.float64, device=dev)
+        self._read = 0
 
     # -- one product y = A u, accumulating w . y and y . y ------------------------------------
     def _apply(self, grid, x, rho, mu, dt, theta, u, w, y):
@@ -142,7 +145,7 @@ class ViscousSolver:
         else:
             self._bicgstab(grid, x, rho, mu, dt, theta, b, u, stag)
         wp.launch(K.cg_record, dim=1, device=dev, inputs=[self.iters, self.rel, self.tol, stag],
-                  outputs=[self.stats])
+                  outputs=[self.stats, self.history])
 
     def _cg(self, grid, x, rho, mu, dt, theta, b, u, stag):
         m, dev = self.model, self.model.device
@@ -192,6 +195,15 @@ class ViscousSolver:
                       outputs=[self.iters, self.cond, self.rel, self.best])
 
         wp.capture_while(self.cond, body)
+
+    def read_history(self) -> np.ndarray:
+        """(k, 2) iterations and relative residual of each solve since the last call (host read)."""
+        done = int(self.stats.numpy()[0])
+        h = self.history.numpy()
+        rows = h.shape[0]
+        new = range(max(self._read, done - rows), done)
+        self._read = done
+        return np.array([h[k % rows] for k in new]).reshape(-1, 2)
 
     def read_stats(self) -> dict:
         s = self.stats.numpy()

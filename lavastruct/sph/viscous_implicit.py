@@ -120,8 +120,10 @@ def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), 
 
 @wp.func
 def cw(a: wp.vec3, b: wp.vec3):
-    """Componentwise product in float64."""
-    return wp.vec3d(wp.float64(a[0] * b[0]), wp.float64(a[1] * b[1]), wp.float64(a[2] * b[2]))
+    """Componentwise product in float64 (converted first: the squares of kg m/s residuals of
+    microscale cases, ~1e-37, would underflow float32)."""
+    return wp.vec3d(wp.float64(a[0]) * wp.float64(b[0]), wp.float64(a[1]) * wp.float64(b[1]),
+                    wp.float64(a[2]) * wp.float64(b[2]))
 
 
 @wp.func
@@ -398,11 +400,15 @@ def cg_beta(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), bb: w
 
 @wp.kernel
 def cg_record(iters: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64), tol: float, stagnation: int,
-              stats: wp.array(dtype=wp.float64)):
+              stats: wp.array(dtype=wp.float64), history: wp.array2d(dtype=wp.float64)):
     """Run totals read at sync points: [solves, iterations, max iterations, not converged,
-    last relative residual, max relative residual]."""
+    last relative residual, max relative residual]; history[k % rows] = (iterations, residual)
+    of solve k, read (and written to the run's diagnostics) at every sync."""
     it = iters[0]
     r = rel[0]
+    k = int(stats[0]) % history.shape[0]
+    history[k, 0] = wp.float64(it)
+    history[k, 1] = r
     stats[0] = stats[0] + wp.float64(1.0)
     stats[1] = stats[1] + wp.float64(it)
     stats[2] = wp.max(stats[2], wp.float64(it))

@@ -1,0 +1,69 @@
+"""Float32 vs float64: how far the float32 implicit viscous solve is from the exact (float64)
+solution of the same assembled system, for the symmetric (CG) and the implicit-wall
+(BiCGSTAB) variants, at a lava viscosity where the explicit scheme is hopeless."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from conftest import DEVICE, channel
+from lavastruct.scene import scene_from_dict
+from lavastruct.simulation import Simulation
+
+
+def assembled_system(solver):
+    """The last solve's matrix and right-hand side over the fluid unknowns, in float64."""
+    lin = solver.linear
+    m = solver.model
+    nf = m.n_fluid
+    mass = m.mass.numpy().astype(np.float64)
+    cols, vals, count = lin.cols.numpy(), lin.vals.numpy().astype(np.float64), lin.count.numpy()
+    wd = lin.wall_diag.numpy().astype(np.float64)
+    rows, cc, data = [], [], []
+    for i in range(nf):
+        k = count[i]
+        c = cols[i * lin.k_max: i * lin.k_max + k]
+        v = vals[i * lin.k_max: i * lin.k_max + k]
+        rows += [i] * (k + 1)
+        cc += [i] + list(c)
+        data += [mass[i] * (1.0 + wd[i] + v.sum())] + list(-mass[i] * v)
+        if lin.implicit_walls:
+            wc = lin.wcols.numpy()[i * lin.k_wall: i * lin.k_wall + lin.wcount.numpy()[i]]
+            wv = lin.wvals.numpy()[i * lin.k_wall: i * lin.k_wall + lin.wcount.numpy()[i]].astype(np.float64)
+            for b, cib in zip(wc, wv):
+                n = lin.bcount.numpy()[b]
+                fc = lin.bcols.numpy()[b * lin.k_b: b * lin.k_b + n]
+                fw = lin.bvals.numpy()[b * lin.k_b: b * lin.k_b + n].astype(np.float64)
+                rows += [i] * n
+                cc += list(fc)
+                data += list(mass[i] * cib * fw)
+    A = sp.csr_matrix((data, (rows, cc)), shape=(nf, nf))
+    b = mass[:nf, None] * (solver.rhs.numpy()[:nf].astype(np.float64) + lin.wall_rhs.numpy()[:nf])
+    return A, b
+
+
+@pytest.mark.parametrize("implicit_walls", [False, True], ids=["cg", "bicgstab"])
+def test_float32_solve_against_float64(implicit_walls):
+    L, nu, F = 0.1, 46.45, 8.0  # the source's low viscosity cap in a 10 cm channel
+    d = channel(L / 12, L, nu, F, solver={"scheme": "semi_implicit", "c0": 3.0, "dt_max": 1.0,
+                                          "linear": {"implicit_walls": implicit_walls}})
+    sim = Simulation(scene_from_dict(d), DEVICE)
+    sim.advance(3)
+    solver = sim.solvers["semi_implicit"]
+    assert solver.linear.method == ("bicgstab" if implicit_walls else "cg")
+    A, b = assembled_system(solver)
+    x32 = solver.v_new.numpy()[: sim.model.n_fluid].astype(np.float64)
+    x64 = np.column_stack([spla.spsolve(A.tocsc(), b[:, c]) for c in range(3)])
+    comp = 0  # the driven component
+    true_res = np.linalg.norm(b[:, comp] - A @ x32[:, comp]) / np.linalg.norm(b[:, comp])
+    sol_err = np.linalg.norm(x32[:, comp] - x64[:, comp]) / np.linalg.norm(x64[:, comp])
+    dt = sim.dt()
+    print(f"{solver.linear.method}: dt = {dt:.3g} s = {dt / sim.state.dt_log.numpy()[3]:.0f}x the viscous limit; "
+          f"float32 CG residual {solver.linear.read_stats()['last_residual']:.2e}, "
+          f"true float64 residual {true_res:.2e}, solution error vs float64 {sol_err:.2e}")
+    # the solver stops at float32 machine epsilon (1.2e-7) in its own (float32) residual; the true
+    # residual sits a few times above it from float32 rounding of A x, and the solution error is
+    # at the float32 level (1e-7): both stay far below a per-step velocity change
+    assert true_res < 1e-5
+    assert sol_err < 1e-5
