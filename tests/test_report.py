@@ -356,7 +356,8 @@ def _real_wall_scene(dp=0.0125, H=0.2, n_tiles=4, tile_h=0.0625, thick=0.05, wid
 
     wy = 6 * dp
     sc = column_in_tank(dp, width + thick, H, n_tiles * tile_h, nu=0.05, fluid_width=width,
-                        solver={"t_end": 0.3}, output={"interval": 0.02})
+                        solver={"t_end": 0.15}, output={"interval": 0.025},
+                        coupling={"substeps": 1, "iterations": 1})   # fixed tiles: Newton has nothing to solve
     sc["name"] = "hydrostatic_wall"
     sc["body"] = [{"name": f"tile{i}", "type": "box", "size": [thick, wy, tile_h],
                    "position": [width + thick / 2, wy / 2, (i + 0.5) * tile_h], "mode": "fixed",
@@ -370,7 +371,7 @@ def test_real_hydrostatic_wall_run(tmp_path):
     wall normal force rho g W H^2 / 2 within 3%, height of application H/3 within 5%,
     per-tile force rho g W (d2^2 - d1^2) / 2 within 3% of the wall total; tile forces add
     up to the per-particle forces of the same frame."""
-    pytest.importorskip("lavastruct.couple")
+    pytest.importorskip("lavastruct.coupling")
     from conftest import DEVICE
     from lavastruct.scene import scene_from_dict
     from lavastruct.simulation import Simulation
@@ -385,7 +386,7 @@ def test_real_hydrostatic_wall_run(tmp_path):
     n, src = L.wall_normal(r)
     assert n == pytest.approx([1.0, 0.0, 0.0], abs=1e-3), src
     ws = L.wall_series(r, n)
-    late = ws.t >= ws.t[-1] - 0.05                # average the last 0.05 s (acoustic ripple)
+    late = ws.t >= ws.t[-1] - 0.03                # the last 0.03 s (settled by 0.12 s, ripple < 0.2%)
     F_ref = RHO_W * G * W * H**2 / 2
     Fn = ws.normal[late].mean()
     h_app = ws.moment_base[late].mean() / Fn

@@ -13,6 +13,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
+from matplotlib.ticker import MaxNLocator
 
 from . import loads as L
 
@@ -148,13 +149,7 @@ def wall_front_figure(run: L.Run, n: np.ndarray, summary: dict, path, color_by: 
                 txt += " " + "".join(MOVED_MARK.get(m, "?") for m in moved)
             ax.text(c[0], c[1], txt, ha="center", va="center", fontsize=7,
                     color="white" if norm(v) < 0.55 else "black")
-        allp = np.concatenate([s for _, s in shapes]) if shapes else np.zeros((1, 2))
-        pad = 0.05 * max(np.ptp(allp[:, 0]), np.ptp(allp[:, 1]), 1e-6)
-        ax.set_xlim(allp[:, 0].min() - pad, allp[:, 0].max() + pad)
-        ax.set_ylim(allp[:, 1].min() - pad, allp[:, 1].max() + pad)
-        ax.set_aspect("equal")
-        ax.set_xlabel("along the wall (n × z) [m]")
-        ax.set_ylabel("z [m]")
+        _front_axes(ax, shapes)
         unit = "Pa" if use_p else "N"
         ax.set_title(f"{label}{' / area' if use_p else ''} [{unit}]", fontsize=10)
         fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cm), ax=ax, shrink=0.85, label=unit)
@@ -164,14 +159,28 @@ def wall_front_figure(run: L.Run, n: np.ndarray, summary: dict, path, color_by: 
         pk = np.concatenate([p for _, p in pressure_map.values()])
         o = np.argsort(pk, kind="stable")     # front and back faces overlap: draw the highest last
         sc = ax.scatter((pts @ right)[o], pts[o, 2], c=pk[o], s=6, cmap="inferno", marker="s", linewidths=0)
-        ax.set_aspect("equal")
-        ax.set_xlabel("along the wall (n × z) [m]")
-        ax.set_ylabel("z [m]")
+        for _, sh in shapes:
+            ax.add_patch(Polygon(sh, closed=True, fill=False, edgecolor="0.5", lw=0.6))
+        _front_axes(ax, shapes)
         ax.set_title("peak pressure on the body surface\nfacing the flow [Pa]", fontsize=10)
         fig.colorbar(sc, ax=ax, shrink=0.85, label="Pa")
-    fig.suptitle(f"wall seen from the flow (normal n = [{n[0]:.2f}, {n[1]:.2f}, {n[2]:.2f}]); "
+    nn = np.round(n, 2) + 0.0
+    fig.suptitle(f"wall seen from the flow (normal n = [{nn[0]:.2f}, {nn[1]:.2f}, {nn[2]:.2f}]); "
                  "red: tile moved (S slid, T toppled, R released)", fontsize=9)
     _save(fig, path)
+
+
+def _front_axes(ax, shapes):
+    allp = np.concatenate([s for _, s in shapes]) if shapes else np.zeros((1, 2))
+    pad = 0.05 * max(np.ptp(allp[:, 0]), np.ptp(allp[:, 1]), 1e-6)
+    ax.set_xlim(allp[:, 0].min() - pad, allp[:, 0].max() + pad)
+    ax.set_ylim(allp[:, 1].min() - pad, allp[:, 1].max() + pad)
+    ratio = (np.ptp(allp[:, 1]) + 2 * pad) / (np.ptp(allp[:, 0]) + 2 * pad)
+    if 0.4 < ratio < 2.5:                    # true proportions unless the wall is a thin strip
+        ax.set_aspect("equal")
+    ax.xaxis.set_major_locator(MaxNLocator(4))
+    ax.set_xlabel("along the wall (n × z) [m]" + ("" if 0.4 < ratio < 2.5 else ", not to scale"))
+    ax.set_ylabel("z [m]")
 
 
 def flow_figure(run: L.Run, n: np.ndarray, frames: list[L.FlowFrame], path):
@@ -213,6 +222,7 @@ def flow_figure(run: L.Run, n: np.ndarray, frames: list[L.FlowFrame], path):
         ax.set_ylim(zs.min() - pad, zs.max() + pad)
         ax.set_aspect("equal")
         ax.set_title(f"t = {fr.t:.4g} s", fontsize=10)
+        ax.xaxis.set_major_locator(MaxNLocator(5))
         ax.set_xlabel("along the wall normal n [m]")
         ax.set_ylabel("z [m]")
     for ax in axs[k:]:
