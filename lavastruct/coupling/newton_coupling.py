@@ -99,7 +99,8 @@ class NewtonCoupling(Extension):
         self.s0.body_qd.assign(qd)
         self.s1.body_qd.assign(qd)
         self.solver = newton.solvers.SolverXPBD(self.nm, iterations=int(c.iterations))
-        self.collide = self.n_static > 0 or nb > 1
+        moving = sum(1 for b in self.bodies if b.mode != "fixed")
+        self.collide = moving > 0 and (self.n_static > 0 or nb > 1)  # kinematic-only scenes need no contacts
         if self.collide:
             self.pipeline = newton.CollisionPipeline(self.nm)
             self.contacts = self.pipeline.contacts()
