@@ -173,6 +173,7 @@ def test_hydrostatic_wall_totals_exact(tmp_path):
     assert s["wall"]["max_overturning_moment"]["value"] == pytest.approx(M_ref, rel=1e-9)
     assert s["wall_normal"] == pytest.approx([1.0, 0.0, 0.0])
     assert s["wall_normal_source"] == "mean force direction"
+    assert s["times"] == 5 and s["frames"] == 5 and s["t_end"] == pytest.approx(0.4)
     assert s["wall"]["base_z"] == pytest.approx(0.0, abs=1e-12)
     for r in range(5):
         for c in range(2):

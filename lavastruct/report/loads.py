@@ -264,7 +264,8 @@ def wall_normal(run: Run, override=None) -> tuple[np.ndarray, str]:
     total = sum(b.force.sum(axis=0) for b in tiles)
     n = _unit_horizontal(total)
     if n is not None and np.linalg.norm(total) > 0:
-        return n, "mean force direction"
+        n = np.where(np.abs(n) < 1e-6, 0.0, n)       # no rounding noise on an axis-aligned wall
+        return n / np.linalg.norm(n), "mean force direction"
     b = next((b for b in tiles if b.half_extents is not None), None)
     if b is not None:
         R = b.rotation0()
@@ -547,7 +548,7 @@ def summarize(run: Run, n: np.ndarray, n_source: str, particle_frames=None) -> d
     times = sorted({float(x) for b in run.bodies for x in b.t})
     out = dict(run=run.path.name, format_version=run.attrs.get("format_version"),
                units=dict(t="s", force="N", moment="N m", pressure="Pa", impulse="N s", length="m"),
-               frames=len(times), t_start=times[0] if times else None, t_end=times[-1] if times else None,
+               times=len(times), frames=run.n_frames, t_start=times[0] if times else None, t_end=times[-1] if times else None,
                wall_normal=n, wall_normal_source=n_source, wall=wall, bodies=bodies,
                checks=dict(particle_force_sum=particle_force_check(run, particle_frames)), notes=notes)
     return _clean(out)
