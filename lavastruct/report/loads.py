@@ -147,10 +147,14 @@ def read_run(run) -> Run:
     import h5py
 
     path = resolve_run_file(run)
+    with open(path, "rb") as fh:
+        is_hdf5 = fh.read(8) == b"\x89HDF\r\n\x1a\n"
+    if not is_hdf5:
+        raise ReportError(f"{path}: not an HDF5 file; not a lavastruct run")
     try:
         f = h5py.File(path, "r")
-    except OSError:
-        raise ReportError(f"{path}: not an HDF5 file; not a lavastruct run") from None
+    except OSError as e:
+        raise ReportError(f"{path}: cannot be opened ({e}); is the run still writing it?") from None
     with f:
         fmt = _attr(f, "format")
         if fmt != FORMAT:
@@ -527,6 +531,8 @@ def summarize(run: Run, n: np.ndarray, n_source: str, particle_frames=None) -> d
             notes.append(f"{b.name}: no '{D_P_MAX}' dataset; p_max not available")
         if b.torque_base is None:
             notes.append(f"{b.name}: no '{D_TORQUE_BASE}' dataset; moments computed from torque_com and force")
+    if run.attrs.get("status") not in (None, "ok"):
+        notes.append(f"the run ended with status {run.attrs.get('status')!r}: loads up to its last stored row")
     wall = None
     if ws is not None:
         moved = {m: [nm for nm in ws.tiles if m in bodies[nm]["moved"]] for m in MOVED}
@@ -548,7 +554,7 @@ def summarize(run: Run, n: np.ndarray, n_source: str, particle_frames=None) -> d
     times = sorted({float(x) for b in run.bodies for x in b.t})
     out = dict(run=run.path.name, format_version=run.attrs.get("format_version"),
                units=dict(t="s", force="N", moment="N m", pressure="Pa", impulse="N s", length="m"),
-               times=len(times), frames=run.n_frames, t_start=times[0] if times else None, t_end=times[-1] if times else None,
+               run_status=run.attrs.get("status"), times=len(times), frames=run.n_frames, t_start=times[0] if times else None, t_end=times[-1] if times else None,
                wall_normal=n, wall_normal_source=n_source, wall=wall, bodies=bodies,
                checks=dict(particle_force_sum=particle_force_check(run, particle_frames)), notes=notes)
     return _clean(out)
