@@ -252,3 +252,79 @@ def test_resting_tile_slides_or_topples_only_beyond_statics(label, b, ht, mu, ex
         assert abs(dx) < 0.5 * dp and tilt < 1.0
     if expected == 1:
         assert tilt < 5.0 and dx > 0.5 * dp
+
+
+def _periodic_block_scene(**extra):
+    dp = 0.01
+    L = 12 * dp
+    sc = {"name": "periodic_block", "gravity": [0.0, 0.0, 0.0],
+          "domain": {"lo": [0.0, 0.0, 0.0], "hi": [L, 6 * dp, L], "periodic": ["x", "y", "z"]},
+          "solver": {"dp": dp, "t_end": 0.012, "c0": 1.0},
+          "material": {"density": RHO, "viscosity": {"law": "constant", "nu": 0.002}},
+          "fluid": [{"type": "box", "lo": [0.0, 0.0, 0.0], "hi": [L, 6 * dp, L], "hydrostatic": False}],
+          "body": [{"name": "block", "type": "box", "size": [4 * dp, 6 * dp, 4 * dp], "position": [L / 2, 3 * dp, L / 2],
+                    "density": RHO, "mode": "free", "velocity": [0.05, 0.0, 0.0]}],
+          "coupling": {"static_shapes": False},
+          "output": {"interval": 0.004}}
+    return merge(sc, extra)
+
+
+def test_run_file_body_layout(tmp_path):
+    """The /bodies layout of README.md ("Rigid bodies"), which the load report reads: static
+    attributes and datasets, one row per host sync, per-frame body_p / body_force / body_pose;
+    the per-particle forces of a frame sum to the body force of the same sync; the impulse is
+    the device-side sum of F dt over every step."""
+    import json
+
+    import h5py
+
+    sim = Simulation(scene_from_dict(_periodic_block_scene()), DEVICE)
+    sim.run(tmp_path, progress=False)
+    with h5py.File(tmp_path / "result.h5", "r") as f:
+        g = f["bodies"]
+        assert json.loads(g.attrs["names"]) == ["block"]
+        nbb = int(g.attrs["n_body_particles"])
+        b = g["block"]
+        assert b.attrs["kind"] == "floating" and b.attrs["mode"] == "free"
+        assert b.attrs["mass"] == pytest.approx(RHO * 0.04 * 0.06 * 0.04)
+        assert b.attrs["com0"] == pytest.approx([0.06, 0.03, 0.06])
+        assert b.attrs["half_extents"] == pytest.approx([0.02, 0.03, 0.02])
+        assert b.attrs["bounds"].shape == (2, 3) and b.attrs["base_axis"] == pytest.approx([0, 1, 0])
+        n = int(b.attrs["n_particles"])
+        assert b["particle_index"].shape == (n,) and b["x_local"].shape == (n, 3) and n == nbb
+        assert b["normal_local"].shape == (n, 3) and b["depth"].shape == (n,)
+        K = f["diagnostics/t"].shape[0] + 1  # + the row at t = 0
+        for name, shape in (("t", (K,)), ("force", (K, 3)), ("torque_com", (K, 3)), ("torque_base", (K, 3)),
+                            ("p_max", (K,)), ("impulse", (K, 3)), ("pose", (K, 7)), ("velocity", (K, 6)),
+                            ("status", (K,))):
+            assert b[name].shape == shape, name
+        assert b["t"][0] == 0.0 and np.all(np.diff(b["t"][()]) > 0)
+        assert np.allclose(np.linalg.norm(b["pose"][:, 3:], axis=1), 1.0, atol=1e-5)
+        frames = sorted(f["frames"].keys())
+        last = f["frames"][frames[-1]]
+        assert last["body_p"].shape == (nbb,) and last["body_force"].shape == (nbb, 3)
+        assert last["body_pose"].shape == (1, 7)
+        # a frame is written at a sync: its per-particle forces add up to that row's force
+        k = int(np.argmin(np.abs(b["t"][()] - last.attrs["t"])))
+        assert last["body_force"][()].astype(np.float64).sum(0) == pytest.approx(b["force"][k], rel=1e-4, abs=1e-9)
+        # the block is decelerated by the fluid: impulse along -x, equal to the momentum it lost
+        dp_body = b.attrs["mass"] * (b["velocity"][-1, 0] - b["velocity"][0, 0])
+        assert b["impulse"][-1, 0] < 0
+        assert b["impulse"][-1, 0] == pytest.approx(dp_body, rel=1e-3)
+
+
+def test_body_scene_errors():
+    """A missing mesh file or a bad body key: the loader's clear message (exit code 2 in the CLI)."""
+    from lavastruct.errors import SceneError
+
+    with pytest.raises(SceneError, match=r"body\[0\].file: mesh file 'no_such_tile.stl' not found"):
+        scene_from_dict(_periodic_block_scene(body=[{"name": "t", "type": "mesh", "file": "no_such_tile.stl",
+                                                     "density": 2000.0}]))
+    with pytest.raises(SceneError, match=r"body\[0\].densty: unknown key"):
+        scene_from_dict(_periodic_block_scene(body=[{"name": "t", "type": "box", "size": [0.04, 0.06, 0.04],
+                                                     "densty": 2000.0}]))
+    with pytest.raises(SceneError, match=r"body\[0\]: give exactly one of density"):
+        scene_from_dict(_periodic_block_scene(body=[{"name": "t", "type": "box", "size": [0.04, 0.06, 0.04]}]))
+    with pytest.raises(SceneError, match=r"body\[0\].mode: expected one of"):
+        scene_from_dict(_periodic_block_scene(body=[{"name": "t", "type": "box", "size": [0.04, 0.06, 0.04],
+                                                     "density": 1.0, "mode": "glued"}]))
