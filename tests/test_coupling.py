@@ -135,13 +135,16 @@ def test_light_body_is_stable():
     assert rows[late, 2].mean() == pytest.approx(1.0, abs=0.10)
 
 
-def test_momentum_bookkeeping():
+@pytest.mark.parametrize("scheme", ["explicit", "semi_implicit"])
+def test_momentum_bookkeeping(scheme):
     """(1) Per body, the coupling's force equals minus the force its particles exert on the
     fluid in fluid_rates (the difference of sum m_i a_i over fluid particles with the body
     particles active and inactive), to float32 rounding (1e-4 of the force scale).
     (2) Zero gravity, periodic in x, y, z: a neutrally buoyant block moving at 0.05 m/s through
     fluid at rest; fluid + body momentum stays constant (1e-3 of the initial momentum, float32
-    sums of ~10^3 terms over 200 steps) while the fluid takes up a large part of it."""
+    sums of ~10^3 terms over 200 steps) while the fluid takes up a large part of it. In the
+    semi-implicit scheme the body's viscous force is the one of the corrector's implicit solve
+    (u^(n+1) of the fluid), exact up to the linear solver's residual."""
     from lavastruct.coupling import kernels as CK
     from lavastruct.sph import fluid as F
 
@@ -149,7 +152,7 @@ def test_momentum_bookkeeping():
     L = 12 * dp
     sc = {"name": "momentum", "gravity": [0.0, 0.0, 0.0],
           "domain": {"lo": [0.0, 0.0, 0.0], "hi": [L, 6 * dp, L], "periodic": ["x", "y", "z"]},
-          "solver": {"dp": dp, "t_end": 0.05, "c0": 1.0},
+          "solver": {"dp": dp, "t_end": 0.05, "c0": 1.0, "scheme": scheme},
           "material": {"density": RHO, "viscosity": {"law": "constant", "nu": 0.002}},
           "fluid": [{"type": "box", "lo": [0.0, 0.0, 0.0], "hi": [L, 6 * dp, L], "hydrostatic": False}],
           "body": [{"name": "block", "type": "box", "size": [4 * dp, 6 * dp, 4 * dp], "position": [L / 2, 3 * dp, L / 2],
@@ -175,6 +178,8 @@ def test_momentum_bookkeeping():
     assert pf1[0] > 0.2 * p0  # the fluid took up momentum
     assert np.abs(pf1 + pb1 - pf0 - pb0).max() < 1e-3 * p0
 
+    if scheme != "explicit":
+        return  # (1) is a property of the shared pair terms, checked once
     # (1) exact equal and opposite at the current state (stage-0 arrays)
     solver = sim.solvers["explicit"]
     grid = solver.grid

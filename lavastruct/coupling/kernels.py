@@ -117,18 +117,23 @@ def body_loads(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.
 def body_viscous_implicit(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                           mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                           active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
-                          v_fluid: wp.array(dtype=wp.vec3), v_wall_stage: wp.array(dtype=wp.vec3), start: int,
-                          force: wp.array(dtype=wp.vec3)):
+                          v_fluid: wp.array(dtype=wp.vec3), v_wall_stage: wp.array(dtype=wp.vec3),
+                          implicit_walls: int, known: wp.array(dtype=wp.vec3), sb: wp.array(dtype=wp.vec3),
+                          start: int, force: wp.array(dtype=wp.vec3)):
     """Semi-implicit scheme: the viscous force the fluid received from body particle b in the
     corrector's implicit solve, f_b += sum_j m_j K_jb (u_j^(n+1) - u_b), with K_jb at the n*
     positions/densities (x, rho = xh, rhoh), the fluid's new velocity u^(n+1) (v_fluid) and the
-    wall velocity the solve used (v_wall_stage = vh). Exact up to the CG residual."""
+    wall velocity the solve used: the stage's (v_wall_stage = vh, lagged walls) or, with the
+    solver's implicit mirrored walls, u_b = known_b - s_b(u^(n+1)) (known, sb: see
+    sph/viscous_implicit.py wall_mirror_assemble). Exact up to the linear solver's residual."""
     tid = wp.tid()
     i = start + tid
     xi = x[i]
     mi = mass[i]
     rhoi = rho[i]
     vi = v_wall_stage[i]
+    if implicit_walls != 0:
+        vi = known[i] - sb[i]
     acc = wp.vec3(0.0, 0.0, 0.0)
     sup2 = P.support * P.support
     for k in range(P.n_images):

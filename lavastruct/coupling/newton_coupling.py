@@ -136,6 +136,7 @@ class NewtonCoupling(Extension):
         self.released = wp.zeros(nb, dtype=wp.int32, device=dev)
         self.status = wp.zeros(nb, dtype=wp.int32, device=dev)
         self.half_pose = wp.zeros(nb, dtype=wp.transform, device=dev)
+        self._sb = wp.zeros(model.n if model.scene.solver.scheme != "explicit" else 1, dtype=wp.vec3, device=dev)
         g = np.asarray(scene.gravity, float)
         up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
         self.up = wp.vec3(*up)
@@ -221,9 +222,17 @@ class NewtonCoupling(Extension):
         m, st = self.model, self.state
         dev = m.device
         if solver.name == "semi_implicit" and getattr(solver, "viscous", False):
+            lin = solver.linear
+            implicit = 1 if getattr(lin, "implicit_walls", False) else 0
+            known, sb = (lin.known, self._sb) if implicit else (st.vh, st.vh)
+            if implicit:  # the mirrored wall velocity of the corrector solve, from u^(n+1)
+                from ..sph import viscous_implicit as VI
+
+                wp.launch(VI.wall_mirror_apply, dim=m.n, device=dev,
+                          inputs=[lin.bcols, lin.bvals, lin.bcount, lin.k_b, m.kind, st.v], outputs=[self._sb])
             wp.launch(K.body_viscous_implicit, dim=self.nbb, device=dev,
                       inputs=[solver.grid.id, m.params, st.xh, st.rhoh, m.mass, m.kind, st.active, st.mu, st.v, st.vh,
-                              self.start],
+                              implicit, known, sb, self.start],
                       outputs=[self.body_force])
         self.F.zero_()
         self.T_com.zero_()
