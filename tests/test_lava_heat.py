@@ -135,3 +135,43 @@ def test_blob_cooling_lumped_temperature():
           f"{T0 - T_mean:.2f} vs {T0 - T_ref:.2f} K ({(T0 - T_mean) / (T0 - T_ref) - 1:+.2%}), spread "
           f"{T.max() - T.min():.2f} K")
     assert (T0 - T_mean) == pytest.approx(T0 - T_ref, rel=0.10)
+
+
+def test_conduction_into_a_conducting_solid():
+    """Two half-spaces in contact (fluid at T1 over a conducting solid at T2, different k and rho c):
+    the contact temperature is T_c = (e1 T1 + e2 T2) / (e1 + e2), e = sqrt(k rho c), and each side is
+    an erf profile about it (Carslaw & Jaeger 1959, sec. 2.15). Checks the harmonic-mean pair
+    conductivity and the solid's own heat capacity. Tolerance 2% of T1 - T2 within 8 dp of the
+    contact (as the half-space test). The solid is 16 particle layers deep (solver.boundary_layers)."""
+    dp, n_xy, depth = 0.01, 6, 0.16
+    rho1, cp1, k1 = 1000.0, 1000.0, 100.0
+    rho2, cp2, k2 = 2000.0, 500.0, 50.0
+    T1, T2 = 1300.0, 300.0
+    w = n_xy * dp
+    scene = scene_from_dict({
+        "gravity": [0.0, 0.0, 0.0],
+        "domain": {"lo": [0.0, 0.0, 0.0], "hi": [w, w, depth + 0.05], "periodic": ["x", "y"]},
+        "solver": {"dp": dp, "t_end": 20.0, "c0": 0.01, "dt_max": 1.0, "boundary_layers": 16},
+        "material": {"density": rho1, "viscosity": {"law": "constant", "nu": 1e-6}},
+        "fluid": [{"type": "box", "lo": [0.0, 0.0, 0.0], "hi": [w, w, depth], "hydrostatic": False,
+                   "temperature": T1}],
+        "boundary": [{"type": "plane", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0], "thermal": "conducting",
+                      "temperature": T2, "k": k2, "cp": cp2, "density": rho2}],
+        "heat": {"conduction": "cleary_monaghan1999", "cp": cp1, "k": k1},
+    })
+    sim = Simulation(scene, DEVICE)
+    z = sim.state.x.numpy()[:, 2]
+    e1, e2 = math.sqrt(k1 * rho1 * cp1), math.sqrt(k2 * rho2 * cp2)
+    Tc = (e1 * T1 + e2 * T2) / (e1 + e2)
+    kap1, kap2 = k1 / (rho1 * cp1), k2 / (rho2 * cp2)
+    near = np.abs(z) < 8 * dp
+    errs = []
+    for t_check in (4.0, 12.0):
+        while sim.time() < t_check - 1e-9:
+            sim.advance(1)
+        t = sim.time()
+        T = sim.state.extra["T"].numpy()
+        ref = np.where(z > 0, erf_halfspace(np.abs(z), t, T1, Tc, kap1), erf_halfspace(np.abs(z), t, T2, Tc, kap2))
+        errs.append((t, float(np.max(np.abs(T[near] - ref[near])) / (T1 - T2))))
+    print(f"two half-spaces: contact T {Tc:.1f} K; max |T - T_ref| / (T1 - T2):", [f"{t:.2f} s: {e:.4f}" for t, e in errs])
+    assert all(e < 0.02 for _, e in errs), errs
