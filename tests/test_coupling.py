@@ -333,3 +333,25 @@ def test_body_scene_errors():
     with pytest.raises(SceneError, match=r"body\[0\].mode: expected one of"):
         scene_from_dict(_periodic_block_scene(body=[{"name": "t", "type": "box", "size": [0.04, 0.06, 0.04],
                                                      "density": 1.0, "mode": "glued"}]))
+
+
+@pytest.mark.parametrize("relaxation,stable", [(1.0, False), (0.3, True)], ids=["w1-unstable", "w0.3-stable"])
+def test_added_mass_stability_limit(relaxation, stable):
+    """The staggered exchange's bound (coupling/newton_coupling.py, README): stable for
+    rho_s / rho_f > w C2 h / (2 L) = 0.02 w here (C2 = 0.25, h = 1.3 dp, L = 8 dp). A box of
+    density ratio 0.01, released 1 dp too deep: without relaxation (bound 0.02) it blows up
+    within 0.03 s (body speed above 1 m/s; observed ~5 m/s); with w = 0.3 (bound 0.006) it rises
+    smoothly (the free rise is below 0.2 m/s in that time)."""
+    sc, g = _floating_scene(0.01, 0.03, nu=0.01, t_end=0.03, relaxation=relaxation)
+    sim = Simulation(scene_from_dict(sc), DEVICE)
+    cp = sim.coupling
+    vmax = 0.0
+    while sim.time() < 0.03:
+        sim.advance(10)
+        v = cp.s0.body_qd.numpy()[0, :3]
+        vmax = max(vmax, float(np.linalg.norm(v)) if np.isfinite(v).all() else np.inf)
+    print(f"density ratio 0.01, w = {relaxation}: max body speed {vmax:.4f} m/s")
+    if stable:
+        assert vmax < 0.2
+    else:
+        assert vmax > 1.0
