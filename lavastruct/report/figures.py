@@ -158,7 +158,11 @@ def wall_front_figure(run: L.Run, n: np.ndarray, summary: dict, path, color_by: 
         pts = np.concatenate([x for x, _ in pressure_map.values()])
         pk = np.concatenate([p for _, p in pressure_map.values()])
         o = np.argsort(pk, kind="stable")     # front and back faces overlap: draw the highest last
-        sc = ax.scatter((pts @ right)[o], pts[o, 2], c=pk[o], s=6, cmap="inferno", marker="s", linewidths=0)
+        plo = min(0.0, float(pk.min())) if len(pk) else 0.0
+        phi = float(pk.max()) if len(pk) else 1.0
+        pnorm = Normalize(plo, phi if phi > plo else plo + 1.0)
+        sc = ax.scatter((pts @ right)[o], pts[o, 2], c=pk[o], s=6, cmap="inferno", norm=pnorm, marker="s",
+                        linewidths=0)
         for _, sh in shapes:
             ax.add_patch(Polygon(sh, closed=True, fill=False, edgecolor="0.5", lw=0.6))
         _front_axes(ax, shapes)

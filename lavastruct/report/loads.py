@@ -265,6 +265,8 @@ def wall_normal(run: Run, override=None) -> tuple[np.ndarray, str]:
             if n is None:
                 raise ReportError(f"{run.path}: wall normal from {src} {list(_vec(v))} has no horizontal part")
             return n, src
+    if not any(b.is_tile for b in run.bodies):
+        return np.array([1.0, 0.0, 0.0]), "default +x (no wall tiles)"
     total = sum(b.force.sum(axis=0) for b in tiles)
     n = _unit_horizontal(total)
     if n is not None and np.linalg.norm(total) > 0:
