@@ -171,7 +171,7 @@ def main(argv=None) -> int:
     q.add_argument("run", help="run directory (or its result.h5)")
     q.add_argument("--out", help="output directory (default: beside the run)")
     q.add_argument("--times", metavar="T1,T2,...", help="output times [s] for the flow view (default: first, peak, last)")
-    q.add_argument("--normal", metavar="NX,NY,NZ", help="wall normal (default: the scene's, else the mean force direction)")
+    q.add_argument("--normal", metavar="NX,NY,NZ", help="wall normal (default: the mean direction of the force on the tiles)")
     q.add_argument("--color-by", choices=("force", "pressure"), default="force",
                    help="wall front view: normal force or force / tile area")
     q.add_argument("--no-figures", action="store_true", help="tables only")

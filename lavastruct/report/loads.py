@@ -6,8 +6,8 @@ Optional datasets may be absent: the reader falls back (documented per field) an
 ``Loads.notes``.
 
 Conventions
-- ``n`` is the wall normal (unit, horizontal): an option, else the scene's, else the direction of
-  the time-summed horizontal force on the tiles, else the thinnest horizontal axis of the tiles.
+- ``n`` is the wall normal (unit, horizontal): an option, else the direction of the time-summed
+  horizontal force on the tiles, else the thinnest horizontal axis of the tiles (+x without tiles).
   The normal force of a tile is ``F . n``.
 - The wall base line runs along ``a = up x n`` through the lowest tile bottom, in the tiles' mean
   mid-plane. A push along ``+n`` at height ``z`` above it gives a positive moment ``F z``; the
@@ -45,7 +45,6 @@ A_FIRST_PARTICLE, A_N_PARTICLES = "first_particle", "n_particles"
 FRAMES = "frames"
 F_X, F_V, F_ACTIVE, F_BODY_P, F_BODY_FORCE = "x", "v", "active", "body_p", "body_force"
 F_TEMPERATURE = ("T", "temperature")       # first present wins
-WALL_NORMAL_ATTR = "wall_normal"           # optional attr on /bodies or the root
 TILE_KIND = "tile"
 STATUS_NAMES = {0: "in_place", 1: "slid", 2: "toppled", 3: "released"}
 MOVED = ("slid", "toppled", "released")
@@ -177,9 +176,6 @@ def read_run(run) -> Run:
             raise ReportError(f"{path}: the run has no wall or bodies (/{BODIES} lists none): nothing to report")
         notes: list[str] = []
         bodies = [_read_body(path, grp, str(n), notes) for n in names]
-        extra_normal = _attr(grp, WALL_NORMAL_ATTR, _attr(f, WALL_NORMAL_ATTR))
-        if extra_normal is not None:
-            attrs[WALL_NORMAL_ATTR] = extra_normal
     return Run(path=path, attrs=attrs, scene=scene, bodies=bodies, n_frames=n_frames, notes=notes)
 
 
@@ -247,24 +243,14 @@ def _unit_horizontal(v) -> np.ndarray | None:
     return v / n if n > 1e-12 else None
 
 
-def _scene_wall_normal(scene: dict):
-    """The wall normal if the scene names one (``report.wall_normal`` or ``wall.normal``)."""
-    for sec, key in (("report", "wall_normal"), ("wall", "normal")):
-        v = scene.get(sec, {}) if isinstance(scene.get(sec), dict) else {}
-        if key in v:
-            return v[key]
-    return None
-
-
 def wall_normal(run: Run, override=None) -> tuple[np.ndarray, str]:
     tiles = [b for b in run.bodies if b.is_tile] or run.bodies
-    for src, v in (("option", override), ("run file", run.attrs.get(WALL_NORMAL_ATTR)),
-                   ("scene", _scene_wall_normal(run.scene))):
-        if v is not None:
-            n = _unit_horizontal(_vec(v))
-            if n is None:
-                raise ReportError(f"{run.path}: wall normal from {src} {list(_vec(v))} has no horizontal part")
-            return n, src
+    if override is not None:                     # the scene has no wall normal: an option or derived
+        n = _unit_horizontal(_vec(override))
+        if n is None:
+            raise ReportError(f"--normal {list(_vec(override))} has no horizontal part (the wall normal is "
+                              "horizontal)")
+        return n, "option"
     if not any(b.is_tile for b in run.bodies):
         return np.array([1.0, 0.0, 0.0]), "default +x (no wall tiles)"
     total = sum(b.force.sum(axis=0) for b in tiles)
@@ -326,15 +312,15 @@ def body_impulse(b: Body) -> tuple[np.ndarray, bool]:
     return J, False
 
 
-def body_status(b: Body, dp: float | None = None, topple_deg: float = 10.0) -> tuple[np.ndarray | None, str]:
+def body_status(b: Body, slide: float | None = None, topple_deg: float = 10.0) -> tuple[np.ndarray | None, str]:
     """(status (K,), source): stored, else from the poses like the coupling does (sticky: slid once
-    the COM moved dp/2 horizontally, toppled once tilted by topple_deg), else None."""
+    the COM moved `slide` horizontally, toppled once tilted by topple_deg), else None."""
     if b.status is not None:
         return b.status, "run"
-    if b.pose is None or not len(b.pose) or not dp:
+    if b.pose is None or not len(b.pose) or not slide:
         return None, "not recorded"
     d = b.pose[:, :3] - b.pose[0, :3]
-    slid = np.hypot(d[:, 0], d[:, 1]) > 0.5 * dp
+    slid = np.hypot(d[:, 0], d[:, 1]) > slide
     up0 = _up_axis(b.pose[0])
     tilt = np.array([np.degrees(np.arccos(np.clip(_up_axis(q) @ up0, -1.0, 1.0))) for q in b.pose])
     st = np.where(tilt > topple_deg, 2, np.where(slid, 1, 0))
@@ -451,7 +437,16 @@ def _peak(t, values):
     return float(t[k]), float(values[k])
 
 
-def body_summary(b: Body, n: np.ndarray, dp: float | None = None) -> dict:
+def _status_thresholds(run: Run) -> tuple[float | None, float]:
+    """(slide distance [m], topple angle [deg]) for statuses derived from poses: the scene's
+    coupling.slide_distance (0 = dp/2) and coupling.topple_angle, else dp/2 and 10 degrees."""
+    c = run.scene.get("coupling") if isinstance(run.scene.get("coupling"), dict) else {}
+    dp = run.attrs.get("dp")
+    slide = float(c.get("slide_distance") or 0.0) or (0.5 * float(dp) if dp is not None else None)
+    return slide, float(c.get("topple_angle") or 10.0)
+
+
+def body_summary(b: Body, n: np.ndarray, slide: float | None = None, topple_deg: float = 10.0) -> dict:
     mag = np.linalg.norm(b.force, axis=1)
     Fn = b.force @ n
     tk, _ = _peak(b.t, mag)
@@ -475,7 +470,7 @@ def body_summary(b: Body, n: np.ndarray, dp: float | None = None) -> dict:
         out["p_max"] = dict(t=tp, value=pv)
     else:
         out["p_max"] = None
-    st, st_src = body_status(b, dp)
+    st, st_src = body_status(b, slide, topple_deg)
     out["status_source"] = st_src
     if st is not None and len(st):
         reached = sorted({int(s) for s in st if int(s) != 0})
@@ -523,8 +518,7 @@ def particle_force_check(run: Run, frames) -> dict | None:
 
 def summarize(run: Run, n: np.ndarray, n_source: str, particle_frames=None) -> dict:
     ws = wall_series(run, n)
-    dp = run.attrs.get("dp")
-    bodies = {b.name: body_summary(b, n, float(dp) if dp is not None else None) for b in run.bodies}
+    bodies = {b.name: body_summary(b, n, *_status_thresholds(run)) for b in run.bodies}
     notes = list(run.notes)
     for b in run.bodies:
         if b.impulse is None:
