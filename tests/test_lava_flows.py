@@ -16,7 +16,10 @@
 2) Cooling shortens the flow: a lava column (VFT law, nu(1323 K) = 0.025 m^2/s, cap 0.1 m^2/s)
    collapses with and without heat loss; the test material's heat capacity is scaled down
    (c_p = 20 J/(kg K)) so that cooling acts within the 0.3 s simulated. The cooled front must
-   trail the isothermal one at every sample and its advance be at least 20% shorter.
+   trail the isothermal one at every sample and its advance be at least 20% shorter; no particle
+   deeper than 2h below the free surface and more than 2 dp from a wall may be flagged as surface
+   (the detection of the cooling); flagged particles next to the walls (dynamic-boundary gap)
+   are printed.
 3) A Bingham column (tau_y = 100 Pa, K = 10 Pa s, Papanastasiou m = 100 s, semi-implicit
    viscosity; 8 cm square) stops: its front speed over the last 0.1 s of 0.4 s is below 5% of its
    peak (measured: it stops at ~0.28 s), and the
@@ -133,8 +136,22 @@ def test_cooling_shortens_the_flow():
     shorter = 1 - (cool[-1] - x0) / (iso[-1] - x0)
     print(f"cooling: isothermal fronts {np.round(iso, 3)}, cooled {np.round(cool, 3)} m; advance {shorter:.0%} shorter; "
           f"mean T {T.mean():.0f} K, mean mu {mu.mean():.0f} Pa s (T0 1323 K, mu0 59.4 Pa s)")
+    # free-surface detection in the disordered flow: no flagged particle deeper than 2h below the free surface
+    # (top of its 2 dp column) unless within 2h of the front
+    x = sim.state.x.numpy()[:nf]
+    flagged = sim.state.extra["surface_area"].numpy()[:nf] > 0
+    col = np.floor(x[:, 0] / (2 * DP)).astype(int)
+    top = np.array([x[col == c, 2].max() for c in col])
+    deep = (x[:, 2] < top - 2 * sim.model.h) & (x[:, 0] < cool[-1] - 2 * sim.model.h)
+    # within 2 dp of the floor or the back wall, dynamic boundary particles leave a gap that lowers the kernel sum
+    # of fluid particles too (measured: c down to 0.86 c_full); those are counted and printed, not asserted
+    by_wall = (x[:, 2] < 2 * DP) | (x[:, 0] < 2 * DP)
+    print(f"  free surface: {flagged.sum()} of {nf} particles flagged; deep inside: {np.sum(flagged & deep & ~by_wall)} "
+          f"of {np.sum(deep & ~by_wall)}; deep and within 2 dp of a wall: {np.sum(flagged & deep & by_wall)} of "
+          f"{np.sum(deep & by_wall)}")
     assert np.all(cool <= iso + 1e-9)
     assert shorter >= 0.20
+    assert not np.any(flagged & deep & ~by_wall)
     assert T.mean() < 1323.0 and mu.mean() > 59.4
 
 
