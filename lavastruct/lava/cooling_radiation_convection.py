@@ -16,9 +16,10 @@ disorder; one flagged by a disorder of more than 1% adds an area proportional to
 |grad c|. Cost: one neighbour pass per stage, no extra storage.
 Limitation (measured in tests/test_lava_flows.py, collapsing column): away from solids no
 particle deeper than 2h is flagged, but within 2 dp of a wall of dynamic boundary particles the
-gap they keep lowers the kernel sum (to 0.86 c_full), and 54 of 138 deep particles there were
+particles leave gaps that lower the kernel sum (to 0.86 c_full), and 54 of 138 deep particles there were
 flagged at 0.99 (12 at 0.97, 6 at 0.95, which in turn gives a radius-6 dp sphere 10% too little
-area): those lose heat as if exposed.
+area): those lose heat as if exposed (there, 8 of the 96 dp^2 of flagged area, mostly on a few
+particles next to voids in the disordered layer above the floor).
 Its area is A_i = V_i |grad c_i| / s_lat: |grad c| integrated across an interface is the area
 per unit volume (continuum surface force, Brackbill, Kothe & Zemach 1992, J. Comput. Phys.
 100:335), and s_lat = dp sum_layers |grad c| over the flagged layers of a flat lattice
