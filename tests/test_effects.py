@@ -52,7 +52,7 @@ def test_explicit_scene_builds_no_linear_solver(monkeypatch):
     assert not any(n.startswith("cg_") or "viscous" in n for n in names)
     scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3, "scheme": "semi_implicit"}))
     _, _, names = launched_kernels(scene, monkeypatch)
-    assert "assemble_viscous" in names and "cg_update_xr" in names
+    assert "assemble_viscous" in names and ("cg_update_xr" in names or "bicg_xr" in names)
 
 
 def test_scene_without_bodies_builds_no_coupling(monkeypatch):

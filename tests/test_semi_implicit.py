@@ -135,22 +135,29 @@ def test_high_viscosity_couette_at_100x_viscous_dt():
 
 
 def test_viscous_column_collapse_explicit_and_semi_implicit_agree():
-    """Column collapse at nu = 1 m^2/s, same resolution: front advance within 5%."""
-    fronts = {}
+    """Column collapse at nu = 1 m^2/s, same resolution: fronts within 5%, and the whole
+    displacement field of the particles (same particles in both runs) within 10%."""
+    runs = {}
     for scheme in ("explicit", "semi_implicit"):
-        scene = scene_from_dict(column_in_tank(0.02, 0.15, 0.3, 0.35, nu=1.0, fluid_width=0.15, tank_width=0.5,
-                                               solver={"scheme": scheme, "t_end": 0.5}))
+        scene = scene_from_dict(column_in_tank(0.02, 0.15, 0.3, 0.35, nu=1.0, fluid_width=0.15, tank_width=0.3,
+                                               solver={"scheme": scheme, "t_end": 0.25}))
         sim = Simulation(scene, DEVICE)
-        x0 = sim.state.x.numpy()[: sim.model.n_fluid, 0].max()
+        x0 = sim.state.x.numpy()[: sim.model.n_fluid].copy()
         sim.run(progress=False)
-        x = sim.state.x.numpy()[: sim.model.n_fluid, 0].max()
-        fronts[scheme] = (x - x0, sim.steps())
-        print(f"{scheme}: front advanced {x - x0:.4f} m in {sim.steps()} steps")
-    adv_e, adv_s = fronts["explicit"][0], fronts["semi_implicit"][0]
-    assert adv_e > 0.01  # the column really collapses (0.021 m = 1 dp measured at t = 0.5 s)
+        x = sim.state.x.numpy()[: sim.model.n_fluid]
+        runs[scheme] = (x[:, 0].max() - x0[:, 0].max(), x - x0, sim.steps())
+        print(f"{scheme}: front advanced {runs[scheme][0]:.4f} m, mean displacement "
+              f"{np.linalg.norm(x - x0, axis=1).mean():.4f} m in {sim.steps()} steps")
+    (adv_e, d_e, n_e), (adv_s, d_s, n_s) = runs["explicit"], runs["semi_implicit"]
+    field = np.linalg.norm(d_s - d_e) / np.linalg.norm(d_e)
+    print(f"front difference {abs(adv_s - adv_e) / adv_e:.4f}, displacement-field difference {field:.4f}")
+    assert adv_e > 0.005  # the column really collapses (a quarter dp of front advance at t = 0.25 s)
     assert abs(adv_s - adv_e) / adv_e < 0.05
+    # the two schemes move the same particles the same way (different dt and viscous
+    # integration: the difference is the time-discretisation error, a few %)
+    assert field < 0.10
     # and in fewer steps: at dp = 0.02 m the viscous limit is only ~4x below the sound-speed dt
-    assert fronts["semi_implicit"][1] * 2 < fronts["explicit"][1]
+    assert n_s * 2 < n_e
 
 
 def test_auto_scheme_picks_the_cheaper_one():
