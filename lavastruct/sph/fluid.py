@@ -183,6 +183,19 @@ def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp
         a[i] = wp.vec3(0.0, 0.0, 0.0)
 
 
+@wp.func
+def advance_density(i: int, h: float, rho: wp.array(dtype=float), drho: wp.array(dtype=float),
+                    kind: wp.array(dtype=wp.int32), P: SphParams, rho_out: wp.array(dtype=float),
+                    p_out: wp.array(dtype=float)):
+    """rho_out = rho + drho h and p_out = p(rho_out); wall particles never drop below rho0
+    (walls push, never pull: no tensile sticking of dynamic boundaries)."""
+    r = rho[i] + drho[i] * h
+    if kind[i] != FLUID:
+        r = wp.max(r, P.rho0)
+    rho_out[i] = r
+    p_out[i] = tait_pressure(r, P)
+
+
 @wp.kernel
 def predictor(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
               rho: wp.array(dtype=float), a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float),
@@ -200,11 +213,7 @@ def predictor(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3
         xh[i] = x[i]
         vh[i] = v[i]
     if kind[i] == FLUID or dynamic_boundary != 0:
-        r = rho[i] + drho[i] * hdt
-        if kind[i] != FLUID:
-            r = wp.max(r, P.rho0)  # walls push, never pull (no tensile sticking of dynamic boundaries)
-        rhoh[i] = r
-        ph[i] = tait_pressure(r, P)
+        advance_density(i, hdt, rho, drho, kind, P, rhoh, ph)
     else:
         rhoh[i] = rho[i]
 
@@ -221,11 +230,7 @@ def corrector_explicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtyp
         x[i] = x[i] + (v[i] + a[i] * (0.5 * h)) * h
         v[i] = v[i] + a[i] * h
     if kind[i] == FLUID or dynamic_boundary != 0:
-        r = rho[i] + drho[i] * h
-        if kind[i] != FLUID:
-            r = wp.max(r, P.rho0)
-        rho[i] = r
-        p[i] = tait_pressure(r, P)
+        advance_density(i, h, rho, drho, kind, P, rho, p)
 
 
 @wp.kernel
@@ -240,11 +245,7 @@ def corrector_semi_implicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array
         x[i] = x[i] + (v[i] + v_new[i]) * (0.5 * h)
         v[i] = v_new[i]
     if kind[i] == FLUID or dynamic_boundary != 0:
-        r = rho[i] + drho[i] * h
-        if kind[i] != FLUID:
-            r = wp.max(r, P.rho0)
-        rho[i] = r
-        p[i] = tait_pressure(r, P)
+        advance_density(i, h, rho, drho, kind, P, rho, p)
 
 
 @wp.kernel

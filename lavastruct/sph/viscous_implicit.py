@@ -337,6 +337,24 @@ def slot_sum(acc: wp.array2d(dtype=wp.vec3d), q: int):
     return s
 
 
+@wp.func
+def solve_done(worst: wp.float64, it: int, tol: float, max_iter: int, stagnation: int,
+               best: wp.array(dtype=wp.float64)):
+    """1 when the worst component's relative residual reaches tol, at max_iter, or (stagnation)
+    when 10 more iterations improved the best residual by less than 1%."""
+    done = int(0)
+    if worst <= wp.float64(tol) or it >= max_iter:
+        done = 1
+    if stagnation != 0:
+        if worst < best[0]:
+            best[0] = worst
+        if it % 10 == 0:
+            if best[0] > wp.float64(0.99) * best[1]:
+                done = 1
+            best[1] = best[0]
+    return done
+
+
 @wp.kernel
 def cg_start(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
              iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32), best: wp.array(dtype=wp.float64)):
@@ -384,17 +402,7 @@ def cg_beta(acc: wp.array2d(dtype=wp.vec3d), rz: wp.array(dtype=wp.vec3d), bb: w
     it = iters[0] + 1
     iters[0] = it
     rel[0] = worst
-    done = int(0)
-    if worst <= wp.float64(tol) or it >= max_iter:
-        done = 1
-    if stagnation != 0:
-        if worst < best[0]:
-            best[0] = worst
-        if it % 10 == 0:
-            if best[0] > wp.float64(0.99) * best[1]:
-                done = 1
-            best[1] = best[0]
-    if done != 0:
+    if solve_done(worst, it, tol, max_iter, stagnation, best) != 0:
         cond[0] = 0
 
 
@@ -571,15 +579,5 @@ def bicg_check(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb
     it = iters[0] + 1
     iters[0] = it
     rel[0] = worst
-    done = int(0)
-    if worst <= wp.float64(tol) or it >= max_iter:
-        done = 1
-    if stagnation != 0:
-        if worst < best[0]:
-            best[0] = worst
-        if it % 10 == 0:
-            if best[0] > wp.float64(0.99) * best[1]:
-                done = 1
-            best[1] = best[0]
-    if done != 0:
+    if solve_done(worst, it, tol, max_iter, stagnation, best) != 0:
         cond[0] = 0
