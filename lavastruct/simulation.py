@@ -73,12 +73,11 @@ class Simulation:
             return
         g = self._graphs.get(self.scheme)
         if g is None:
-            solver.step()  # warm-up: compiles modules, sizes the hash grid
+            solver.step()  # this step runs uncaptured: it compiles modules and sizes the hash grid
             wp.synchronize_device(self.device)
             with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
-                solver.step()
-            self._graphs[self.scheme] = g = cap.graph
-            wp.capture_launch(g)  # ScopedCapture recorded the step without running it
+                solver.step()  # recorded, not run: the graph serves the following steps
+            self._graphs[self.scheme] = cap.graph
             return
         wp.capture_launch(g)
 

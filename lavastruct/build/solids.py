@@ -81,7 +81,7 @@ def mesh_sdf(vertices: np.ndarray, faces: np.ndarray, pts: np.ndarray) -> np.nda
 
     from ..sph.geometry_kernels import mesh_signed_distance
 
-    dev = "cpu"
+    dev = wp.get_preferred_device()  # CUDA where present (the GPU bundle carries no CPU compiler)
     mesh = wp.Mesh(points=wp.array(vertices.astype(np.float32), dtype=wp.vec3, device=dev),
                    indices=wp.array(faces.astype(np.int32).ravel(), dtype=wp.int32, device=dev))
     p = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=dev)
