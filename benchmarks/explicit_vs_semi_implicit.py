@@ -36,7 +36,6 @@ def commit() -> str:
 
 
 def run_variant(scene_path, overrides, variant, device, steps, sim_time, warmup):
-    import numpy as np
     import warp as wp
 
     from lavastruct.model import kinetic_energy
@@ -57,7 +56,7 @@ def run_variant(scene_path, overrides, variant, device, steps, sim_time, warmup)
     sim.advance(warmup)
     wp.synchronize_device(device)
     warm_s = time.perf_counter() - t0
-    step0, time0 = sim.steps(), sim.time()
+    time0 = sim.time()
     lin0 = sim.linear_stats()
     wall = 0.0
     n = 0
@@ -91,7 +90,6 @@ def run_variant(scene_path, overrides, variant, device, steps, sim_time, warmup)
                    cg_max_iterations=lin["max_iterations"], cg_not_converged=lin["not_converged"],
                    cg_tolerance=lin["tolerance"], operator=scene.solver.linear.operator,
                    preset=scene.solver.linear.preset)
-    del np
     return out
 
 

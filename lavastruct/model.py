@@ -6,7 +6,6 @@ effects are allocated (see :mod:`lavastruct.effects`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -206,4 +205,4 @@ def kinetic_energy(model: Model, state: State) -> float:
     return float(0.5 * np.sum(m[act] * np.sum(v[act] ** 2, axis=1)))
 
 
-__all__ = ["Model", "State", "build", "estimate_memory", "kinetic_energy", "math"]
+__all__ = ["Model", "State", "build", "estimate_memory", "kinetic_energy"]

@@ -15,7 +15,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import warp as wp
 
 from .errors import BlowUpError
@@ -271,4 +270,4 @@ class _progress:
             self.bar.close()
 
 
-__all__ = ["Simulation", "RunSummary", "np"]
+__all__ = ["Simulation", "RunSummary"]
