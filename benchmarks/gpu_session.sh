@@ -24,13 +24,20 @@ if [ "$part" = si ]; then
     --warmup 3 --variants explicit semi_implicit:assembled semi_implicit:matrix_free semi_implicit:assembled:optimal \
     --out "$OUT" --tag gpu 2>&1 | grep -v "^Warp\|^Module" | tail -9
 fi
-if [ "$part" = stokes ] || [ "$part" = all ]; then
-  timeout 300 python3 benchmarks/stokes_settling.py --device cuda:0 --a-dp 3 4 6 --t-end 0.15 \
-    --out "$OUT/stokes_settling_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -5
-fi
 if [ "$part" = drag ] || [ "$part" = all ]; then
-  for a in 4 6 8; do
-    timeout 150 python3 benchmarks/sphere_drag_periodic.py --device cuda:0 --a-dp $a --l-dp $((6 * a)) --steps 300 \
-      --out "$OUT/sphere_drag_periodic_a${a}_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -2
+  # fixed sphere a = 0.04 m in a periodic cube of 6 a, refined at fixed physical size
+  nd="--set solver.density_diffusion=none"
+  for a in 4 6 8 12; do
+    timeout 200 python3 benchmarks/sphere_drag_periodic.py --device cuda:0 --a-dp $a --l-dp $((6 * a)) \
+      --dp $(python3 -c "print(0.04 / $a)") --t-end 0.05 $nd --out "$OUT/sphere_drag_a${a}_gpu.json" 2>&1 \
+      | grep -v "^Warp\|^Module" | tail -3
   done
+  for v in "solver.noslip=adami2012" "solver.density_diffusion=fourtakas2019"; do
+    timeout 200 python3 benchmarks/sphere_drag_periodic.py --device cuda:0 --a-dp 8 --l-dp 48 --dp 0.005 --t-end 0.05 \
+      $nd --set $v --out "$OUT/sphere_drag_a8_${v##*=}_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -3
+  done
+fi
+if [ "$part" = stokes ] || [ "$part" = all ]; then
+  timeout 300 python3 benchmarks/stokes_settling.py --device cuda:0 --a-dp 4 6 8 --t-end 0.1 \
+    --set solver.density_diffusion=none --out "$OUT/stokes_settling_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -5
 fi

@@ -35,6 +35,8 @@ def main(argv=None):
     ap.add_argument("--nu", type=float, default=1.0, help="kinematic viscosity [m^2/s]")
     ap.add_argument("--gx", type=float, default=0.05, help="driving acceleration [m/s^2]")
     ap.add_argument("--steps", type=int, default=150)
+    ap.add_argument("--t-end", type=float, default=0.0, help="stop at this simulated time instead of --steps [s]")
+    ap.add_argument("--c0", type=float, default=15.0, help="sound speed [m/s] (compressive modes relax at c0^2 / nu)")
     ap.add_argument("--set", action="append", default=[], help="scene override, e.g. solver.noslip=adami2012")
     ap.add_argument("--out", default=str(HERE / "results" / "sphere_drag_periodic.json"))
     args = ap.parse_args(argv)
@@ -51,7 +53,7 @@ def main(argv=None):
     dp, a, L = args.dp, args.a_dp * args.dp, args.l_dp * args.dp
     raw = {"name": "sphere_drag", "gravity": [args.gx, 0.0, 0.0],
            "domain": {"lo": [0, 0, 0], "hi": [L, L, L], "periodic": ["x", "y", "z"]},
-           "solver": {"dp": dp, "t_end": 10.0, "c0": 5.0, "scheme": "semi_implicit"},
+           "solver": {"dp": dp, "t_end": 10.0, "c0": args.c0, "scheme": "semi_implicit"},
            "material": {"density": 1000.0, "viscosity": {"law": "constant", "nu": args.nu}},
            "fluid": [{"type": "box", "lo": [0, 0, 0], "hi": [L, L, L], "hydrostatic": False}],
            "body": [{"name": "sphere", "type": "mesh", "file": str(HERE.parent / "geometry" / "sphere_unit.stl"),
@@ -67,7 +69,7 @@ def main(argv=None):
     print(f"{sim.model.n} particles ({nf} fluid), phi = {phi:.4f}, K = {K:.3f}, F = {F:.4e} N, U_ref = {U_ref:.4e} m/s")
     trace = []
     w0 = time.perf_counter()
-    while sim.steps() < args.steps:
+    while (sim.time() < args.t_end) if args.t_end > 0 else (sim.steps() < args.steps):
         sim.advance(10)
         sim.check_health()
         r = sim.coupling.sync_rows(sim.time())
@@ -76,14 +78,28 @@ def main(argv=None):
         print(f"t = {sim.time():.4f} s, {sim.steps()} steps: U / U_ref = {U / U_ref:.4f}, F_body / F = {trace[-1][2]:.4f}",
               flush=True)
     wall = time.perf_counter() - w0
+    f_p = pressure_share(sim, wp) / F
+    print(f"pressure part of the force on the sphere: {f_p:.4f} F (isolated Stokes sphere: 1/3)")
     out = dict(benchmark="sphere_drag_periodic", device=args.device, card=dev.name if dev.is_cuda else "cpu",
                commit=commit(), date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                a_over_dp=args.a_dp, L_over_dp=args.l_dp, nu=args.nu, overrides=args.set, particles=sim.model.n,
                steps=sim.steps(), wall_s=wall, ms_per_step=1e3 * wall / sim.steps(),
-               sim_s_per_wall_s=sim.time() / wall, phi=phi, K=K, U_ref=U_ref, trace=trace)
+               sim_s_per_wall_s=sim.time() / wall, pressure_share=f_p, phi=phi, K=K, U_ref=U_ref, trace=trace)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))
     print("wrote", args.out)
+
+
+def pressure_share(sim, wp) -> float:
+    """x-force of the pressure term alone on the body particles at the current state [N]."""
+    from lavastruct.coupling import kernels as CK
+
+    st, m, cp = sim.state, sim.model, sim.coupling
+    solver = next(iter(sim.solvers.values()))
+    solver.grid.build(st.x, solver.cell)
+    wp.launch(CK.body_loads, dim=cp.nbb, device=m.device,
+              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, st.mu, cp.start, 0], outputs=[cp.body_force])
+    return float(cp.body_force.numpy().astype(np.float64).sum(0)[0])
 
 
 if __name__ == "__main__":

@@ -59,6 +59,7 @@ def main(argv=None):
     ap.add_argument("--nu", type=float, default=0.5, help="kinematic viscosity [m^2/s]")
     ap.add_argument("--ratio", type=float, default=3.0, help="rho_s / rho_f")
     ap.add_argument("--t-end", type=float, default=0.15)
+    ap.add_argument("--set", action="append", default=[], help="scene override, e.g. solver.density_diffusion=none")
     ap.add_argument("--out", default=str(HERE / "results" / "stokes_settling.json"))
     args = ap.parse_args(argv)
 
@@ -66,6 +67,7 @@ def main(argv=None):
 
     from explicit_vs_semi_implicit import commit
     from lavastruct.scene import scene_from_dict
+    from lavastruct.scene.loader import apply_overrides
     from lavastruct.simulation import Simulation
 
     wp.init()
@@ -78,9 +80,12 @@ def main(argv=None):
     for adp in args.a_dp:
         dp = a / adp
         with tempfile.TemporaryDirectory() as d:
-            sim = Simulation(scene_from_dict(scene(a, Rt, L, args.nu, args.ratio, dp, args.t_end, d)), args.device)
+            raw = scene(a, Rt, L, args.nu, args.ratio, dp, args.t_end, d)
+            apply_overrides(raw, args.set)
+            sim = Simulation(scene_from_dict(raw), args.device)
         cp = sim.coupling
-        ts, vs = [], []
+        ts, vs, vf = [], [], []
+        nf = sim.model.n_fluid
         w0 = time.perf_counter()
         while sim.time() < args.t_end:
             sim.advance(20)
@@ -88,6 +93,7 @@ def main(argv=None):
             r = cp.sync_rows(sim.time())
             ts.append(sim.time())
             vs.append(-float(r["velocity"][0][2]))
+            vf.append(-float(sim.state.v.numpy()[:nf, 2].mean()))
         wall = time.perf_counter() - w0
         ts, vs = np.array(ts), np.array(vs)
         late = ts >= ts[-1] * 2 / 3
@@ -95,11 +101,13 @@ def main(argv=None):
         row = dict(a_over_dp=adp, dp=dp, particles=sim.model.n, fluid=sim.model.n_fluid, steps=sim.steps(),
                    wall_s=wall, ms_per_step=1e3 * wall / sim.steps(), sim_s_per_wall_s=sim.time() / wall,
                    v_ref=v_ref, K=K, v_late=v, ratio_to_ref=v / v_ref, v_late_std=float(vs[late].std()),
-                   trace=[[float(t), float(x)] for t, x in zip(ts, vs)])
+                   overrides=args.set, fluid_mean_descent_late=float(np.mean(np.array(vf)[late])),
+                   trace=[[float(t), float(x), float(y)] for t, x, y in zip(ts, vs, vf)])
         rows.append(row)
         print(f"a = {adp:g} dp ({sim.model.n} particles, {sim.steps()} steps, {row['ms_per_step']:.1f} ms/step): "
               f"v = {v:.5f} m/s, v_ref = {v_ref:.5f} (K = {K:.3f}), ratio {v / v_ref:.3f} +- "
-              f"{row['v_late_std'] / v_ref:.3f}", flush=True)
+              f"{row['v_late_std'] / v_ref:.3f}; fluid mean descent {row['fluid_mean_descent_late'] / v_ref:.3f} v_ref",
+              flush=True)
     out = dict(benchmark="stokes_settling", device=args.device, card=dev.name if dev.is_cuda else "cpu",
                commit=commit(), date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                a=a, R_t=Rt, nu=args.nu, ratio=args.ratio, runs=rows)

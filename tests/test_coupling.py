@@ -366,3 +366,64 @@ def test_added_mass_stability_limit(relaxation, stable):
         assert vmax < 0.2
     else:
         assert vmax > 1.0
+
+
+def test_stokes_settling_in_a_periodic_array():
+    """Stokes settling of a free sphere (a = 4 dp, rho_s / rho_f = 3, nu = 1 m^2/s, Re ~ 1e-4)
+    in a fully periodic cube of side L = 6 a: a simple cubic array sedimenting (Hasimoto 1959,
+    J. Fluid Mech. 5:317; series of Sangani & Acrivos 1982, Int. J. Multiphase Flow 8:343):
+
+        D = 6 pi mu a K U,  K = 1 / (1 - 1.7601 phi^(1/3) + phi - 1.5593 phi^2 + 3.9799 phi^(8/3)),
+
+    U the superficial velocity of the fluid relative to the sphere (fluid volume / L^3 times the
+    mean relative velocity), phi = 4/3 pi a^3 / L^3 = 0.0194, K = 1.831: the periodic images are
+    this test's walls (references.md gives the tube correction; the tube's hydrostatic column
+    is a GPU validation, benchmarks/stokes_settling.py). The sphere carries its buoyant weight
+    W = (rho_s - rho_f) V g as an external force and everything a uniform counter-acceleration
+    W / (M_f + m_s) (the mean pressure gradient of a sedimenting array), so the total momentum
+    stays zero. Checked: at steady state the fluid force on the sphere balances its drive
+    (within 2%), and U against D / (6 pi mu a K) within the issue's 10%, over the last 0.01 s
+    of 0.03 s (relaxation: sphere ~0.7 ms, viscous L^2 / (4 pi^2 nu) = 1.5 ms, compressive
+    nu / c0^2 = 4.4 ms).
+
+    Density diffusion is off: its steady mass flux, delta h c0 grad(rho) ~ delta h p / (c0 a),
+    distorts the Stokes pressure by delta nu / (c0 a) ~ 0.2 here (the periodic fixed sphere of
+    benchmarks/sphere_drag_periodic.py lost half its pressure drag with it, RESULTS.md); at
+    Re << 1 viscosity damps the acoustic noise it is meant for.
+    Measured with the fixed sphere (RESULTS.md): U / U_ref = 1.05; it was 1.3 while the fluid
+    lattice kept dp/2 from the body surface (a void 0.5 dp thick around the sphere)."""
+    dp, a, L, nu, rho_s = 0.01, 0.04, 0.24, 1.0, 3000.0
+    vs = 4 / 3 * np.pi * a**3
+    w = (rho_s - RHO) * vs * G
+    m_s, m_f = rho_s * vs, RHO * (L**3 - vs)
+    g_up = w / (m_f + m_s)
+    sc = {"name": "stokes_periodic", "gravity": [0.0, 0.0, g_up],
+          "domain": {"lo": [0, 0, 0], "hi": [L, L, L], "periodic": ["x", "y", "z"]},
+          "solver": {"dp": dp, "t_end": 0.03, "c0": 15.0, "scheme": "semi_implicit", "density_diffusion": "none"},
+          "material": {"density": RHO, "viscosity": {"law": "constant", "nu": nu}},
+          "fluid": [{"type": "box", "lo": [0, 0, 0], "hi": [L, L, L], "hydrostatic": False}],
+          "body": [{"name": "sphere", "type": "mesh", "file": "sphere_unit.stl", "scale": a,
+                    "position": [L / 2] * 3, "density": rho_s, "mode": "free", "external_force": [0.0, 0.0, -w]}],
+          "coupling": {"static_shapes": False, "substeps": 1}}
+    sim = Simulation(scene_from_dict(sc), DEVICE)
+    cp, nf = sim.coupling, sim.model.n_fluid
+    phi = vs / L**3
+    K = 1 / (1 - 1.7601 * phi ** (1 / 3) + phi - 1.5593 * phi**2 + 3.9799 * phi ** (8 / 3))
+    drive = w - cp.mass[0] * g_up  # external force + gravity on the sphere [N], downwards
+    rows = []
+    while sim.time() < 0.03:
+        sim.advance(10)
+        sim.check_health()
+        r = cp.sync_rows(sim.time())
+        uf = float(sim.state.v.numpy()[:nf, 2].mean())
+        rows.append((sim.time(), float(r["velocity"][0][2]), uf, float(r["force"][0][2])))
+    rows = np.array(rows)
+    late = rows[:, 0] >= 0.02
+    U = nf * dp**3 / L**3 * (rows[late, 2] - rows[late, 1]).mean()
+    U_ref = drive / (6 * np.pi * RHO * nu * a * K)
+    f_fluid = rows[late, 3].mean()
+    print(f"settling: v_s = {rows[late, 1].mean():+.5f} m/s, fluid {rows[late, 2].mean():+.6f} m/s, U = {U:.5f}, "
+          f"U_ref = {U_ref:.5f} (K = {K:.3f}), U / U_ref = {U / U_ref:.4f}; fluid force / drive = "
+          f"{f_fluid / drive:.4f}; U / U_ref over time {np.round(nf * dp**3 / L**3 * (rows[:, 2] - rows[:, 1]) / U_ref, 3)}")
+    assert f_fluid / drive == pytest.approx(1.0, abs=0.02)
+    assert U / U_ref == pytest.approx(1.0, rel=0.10)

@@ -6,7 +6,7 @@ frame (centred on the body's bounds) that lie inside the body within ``boundary_
 of its surface (the rule of static solids, :mod:`lavastruct.build.particles`), stored in the
 body frame (``x_local``): a box with extents multiple of dp has its first layer dp/2 inside
 every face, and placed on faces of the global lattice its particles coincide with that lattice.
-Fluid keeps dp/2 from the body surface (the global fluid lattice is cut by the body's SDF).
+Fluid fills the global lattice up to the body surface (the lattice is cut by the body's SDF at 0).
 
 A box that spans a periodic axis of the domain completely is taken as infinite along it
 (a quasi-2D body of a thin periodic slab): it has no faces there, its particles tile the

@@ -2,7 +2,8 @@
 
 Fluid regions are filled on the lattice; boundary particles are the lattice points inside
 a solid within ``boundary_layers * dp`` of its surface (so a wall on a lattice face has its
-first layer dp/2 inside and the fluid's first layer dp/2 outside). Densities start
+first layer dp/2 inside and the fluid's first layer dp/2 outside); every other lattice point
+outside the solids is fluid, so a curved or off-lattice surface leaves no empty band. Densities start
 hydrostatic (p = rho0 |g| depth, inverted through the Tait equation) so a column starts at
 rest.
 """
@@ -107,7 +108,11 @@ def build_particles(scene) -> Particles:
         else:
             v, fc = load_mesh(f.file, f.scale, f.translate, f"fluid[{k}].file")
             m = mesh_sdf(v, fc, pts) < 0.0
-        m &= in_domain & (dfl >= 0.5 * dp * (1 - 1e-6)) & ~fluid_mask
+        # every lattice point outside the solids and bodies is fluid (sdf >= 0): on the shared lattice
+        # the wall's points are dp away, and no band of the lattice is left empty at a curved or
+        # off-lattice surface (keeping sdf >= dp/2 left a void 0.5 dp thick on average there: a fluid
+        # column in a curved tube settled into it, and a sphere's Stokes drag came out 1.3x too weak)
+        m &= in_domain & (dfl >= 0.0) & ~fluid_mask
         if not m.any():
             raise SceneError(f"fluid[{k}]: the region holds no particle at dp = {dp} m (outside the domain, inside a "
                              f"solid, or smaller than dp)")

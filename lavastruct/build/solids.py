@@ -3,7 +3,7 @@
 Primitives (box, tank, plane, incline) have exact distance functions; meshes (loaded with
 trimesh) use Warp's BVH point query with winding-number sign, evaluated once at build
 time. Boundary particles are the lattice points inside a solid within ``layers * dp`` of
-its surface; fluid particles keep at least dp/2 from every solid.
+its surface; every other lattice point outside the solids may be fluid.
 """
 
 from __future__ import annotations

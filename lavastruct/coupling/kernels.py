@@ -185,13 +185,15 @@ def body_reduce(force: wp.array(dtype=wp.vec3), x: wp.array(dtype=wp.vec3), p: w
 
 @wp.kernel
 def body_apply(F: wp.array(dtype=wp.vec3), T: wp.array(dtype=wp.vec3), relax: float, dt: wp.array(dtype=float),
-               dynamic: wp.array(dtype=wp.int32), joint: wp.array(dtype=wp.int32), break_force: wp.array(dtype=float),
+               dynamic: wp.array(dtype=wp.int32), f_ext: wp.array(dtype=wp.vec3), joint: wp.array(dtype=wp.int32),
+               break_force: wp.array(dtype=float),
                F_app: wp.array(dtype=wp.vec3), T_app: wp.array(dtype=wp.vec3), impulse: wp.array(dtype=wp.vec3),
                released: wp.array(dtype=wp.int32), joint_enabled: wp.array(dtype=wp.bool),
                body_f0: wp.array(dtype=wp.spatial_vector), body_f1: wp.array(dtype=wp.spatial_vector)):
     """Wrench for Newton: applied = w F + (1 - w) applied_previous (w = relax), [f, tau] in the
-    world frame at the COM (Newton's body_f, both states); impulse += F dt every step; a jointed
-    body is released (joint disabled) once |F| > break_force > 0."""
+    world frame at the COM (Newton's body_f, both states), plus the body's constant external
+    force f_ext [N] (not relaxed, not in the fluid impulse); impulse += F dt every step; a
+    jointed body is released (joint disabled) once |F| > break_force > 0."""
     k = wp.tid()
     f = F[k]
     t = T[k]
@@ -200,7 +202,8 @@ def body_apply(F: wp.array(dtype=wp.vec3), T: wp.array(dtype=wp.vec3), relax: fl
     F_app[k] = fa
     T_app[k] = ta
     impulse[k] = impulse[k] + f * dt[0]
-    w = wp.spatial_vector(fa[0], fa[1], fa[2], ta[0], ta[1], ta[2])
+    fe = fa + f_ext[k]
+    w = wp.spatial_vector(fe[0], fe[1], fe[2], ta[0], ta[1], ta[2])
     if dynamic[k] == 0:
         w = wp.spatial_vector(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     body_f0[k] = w

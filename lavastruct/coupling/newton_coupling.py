@@ -130,6 +130,7 @@ class NewtonCoupling(Extension):
         self.com0 = v3([b.com0 for b in self.bodies])
         self.quat0 = wp.array(np.array([b.quat0 for b in self.bodies], np.float32), dtype=wp.quat, device=dev)
         self.dynamic = i32([0 if b.mode == "fixed" else 1 for b in self.bodies])
+        self.f_ext = v3([b.cfg.external_force for b in self.bodies])
         self.joint = i32(self.joint_of)
         self.break_force = wp.array(np.array([b.cfg.break_force for b in self.bodies], np.float32), dtype=float,
                                     device=dev)
@@ -242,7 +243,7 @@ class NewtonCoupling(Extension):
                           self.base_point, m.params],
                   outputs=[self.F, self.T_com, self.T_base, self.p_max])
         wp.launch(K.body_apply, dim=self.nb, device=dev,
-                  inputs=[self.F, self.T_com, self.relax, st.dt, self.dynamic, self.joint, self.break_force],
+                  inputs=[self.F, self.T_com, self.relax, st.dt, self.dynamic, self.f_ext, self.joint, self.break_force],
                   outputs=[self.F_app, self.T_app, self.impulse, self.released, self.joint_enabled,
                            self.s0.body_f, self.s1.body_f])
         dt = float(st.dt.numpy()[0]) / self.substeps  # Newton takes dt on the host (see module doc)

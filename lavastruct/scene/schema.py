@@ -251,6 +251,9 @@ class BodyConfig:
                           "released when the fluid force exceeds break_force; free: a floating object")
     break_force: float = param(0.0, unit="N", doc="jointed: release when |fluid force| exceeds this (0 = never)", ge=0)
     velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s", doc="initial COM velocity", length=3)
+    external_force: list[float] = param([0.0, 0.0, 0.0], unit="N", doc="constant force at the COM, world frame, added "
+                                        "to the fluid's (a towed body; the buoyant weight of a sphere sedimenting in a "
+                                        "periodic array)", length=3)
     base_point: list[float] = param([], unit="m", doc="a point of the line about which the overturning moment is "
                                     "taken (default: bottom centre of the body's initial bounding box)", length=3)
     base_axis: list[float] = param([0.0, 1.0, 0.0], doc="direction of that line", length=3)
