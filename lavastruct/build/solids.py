@@ -83,7 +83,8 @@ def mesh_sdf(vertices: np.ndarray, faces: np.ndarray, pts: np.ndarray) -> np.nda
 
     dev = wp.get_preferred_device()  # CUDA where present (the GPU bundle carries no CPU compiler)
     mesh = wp.Mesh(points=wp.array(vertices.astype(np.float32), dtype=wp.vec3, device=dev),
-                   indices=wp.array(faces.astype(np.int32).ravel(), dtype=wp.int32, device=dev))
+                   indices=wp.array(faces.astype(np.int32).ravel(), dtype=wp.int32, device=dev),
+                   support_winding_number=True)
     p = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=dev)
     out = wp.zeros(len(pts), dtype=float, device=dev)
     wp.launch(mesh_signed_distance, dim=len(pts), inputs=[mesh.id, p, 1.0e6], outputs=[out], device=dev)

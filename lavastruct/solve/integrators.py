@@ -86,7 +86,7 @@ class _Base:
             e.before_rates(self, stage)
         wp.launch(F.fluid_rates, dim=m.n, device=m.device,
                   inputs=[self.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, st.mu, m.v_wall,
-                          include_viscosity, m.dynamic_boundary, want_dt],
+                          include_viscosity, m.dynamic_boundary, m.body_start, want_dt],
                   outputs=[st.a, st.drho, st.dt_terms])
         for e in self.extensions:
             e.after_rates(self, stage)

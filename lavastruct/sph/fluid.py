@@ -112,10 +112,11 @@ def boundary_state(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v:
 def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                 rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
                 kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
-                v_wall: wp.array(dtype=wp.vec3), include_viscosity: int, dynamic_boundary: int, want_dt: int,
-                a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), dt_terms: wp.array(dtype=float)):
+                v_wall: wp.array(dtype=wp.vec3), include_viscosity: int, dynamic_boundary: int, body_start: int,
+                want_dt: int, a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), dt_terms: wp.array(dtype=float)):
     """Density rate and acceleration of every fluid particle (and the density rate of dynamic
-    boundary particles, Crespo et al. 2007).
+    boundary particles of static walls, Crespo et al. 2007; rows from body_start are rigid-body
+    particles, whose pressure boundary_state sets every stage, so they are skipped).
 
     drho_i = rho_i sum_j m_j/rho_j (v_i - v_j) . grad W_ij                    (continuity)
            + 2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) (x_j - x_i) . grad W_ij / r^2 m_j/rho_j
@@ -126,7 +127,7 @@ def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
     ki = kind[i]
-    if active[i] == 0 or (ki != FLUID and dynamic_boundary == 0):
+    if active[i] == 0 or (ki != FLUID and (dynamic_boundary == 0 or i >= body_start)):
         a[i] = wp.vec3(0.0, 0.0, 0.0)
         drho[i] = 0.0
         return
