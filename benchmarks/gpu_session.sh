@@ -38,6 +38,6 @@ if [ "$part" = drag ] || [ "$part" = all ]; then
   done
 fi
 if [ "$part" = stokes ] || [ "$part" = all ]; then
-  timeout 300 python3 benchmarks/stokes_settling.py --device cuda:0 --a-dp 4 6 8 --t-end 0.1 --set solver.boundary_model=dummy \
+  timeout 400 python3 benchmarks/stokes_settling.py --device cuda:0 --a-dp 4 6 8 --t-end 0.15 --set solver.boundary_model=dummy \
     --set solver.density_diffusion=none --out "$OUT/stokes_settling_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -5
 fi
