@@ -390,8 +390,9 @@ def test_stokes_settling_in_a_periodic_array():
     distorts the Stokes pressure by delta nu / (c0 a) ~ 0.2 here (the periodic fixed sphere of
     benchmarks/sphere_drag_periodic.py lost half its pressure drag with it, RESULTS.md); at
     Re << 1 viscosity damps the acoustic noise it is meant for.
-    Measured with the fixed sphere (RESULTS.md): U / U_ref = 1.05; it was 1.3 while the fluid
-    lattice kept dp/2 from the body surface (a void 0.5 dp thick around the sphere)."""
+    Measured: U / U_ref = 1.048, fluid force / drive = 1.0003 (99 s on the CPU). The fixed sphere
+    of the benchmark gives 1.053 (RESULTS.md); it was 1.30 while the fluid lattice kept dp/2 from
+    the body surface (a void 0.5 dp thick on average around the sphere)."""
     dp, a, L, nu, rho_s = 0.01, 0.04, 0.24, 1.0, 3000.0
     vs = 4 / 3 * np.pi * a**3
     w = (rho_s - RHO) * vs * G
