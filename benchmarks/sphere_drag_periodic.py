@@ -47,6 +47,7 @@ def main(argv=None):
     from lavastruct.scene import scene_from_dict
     from lavastruct.scene.loader import apply_overrides
     from lavastruct.simulation import Simulation
+    from lavastruct.validation.analytic import hasimoto_K
 
     wp.init()
     dev = wp.get_device(args.device)
@@ -63,7 +64,7 @@ def main(argv=None):
     sim = Simulation(scene_from_dict(raw), args.device)
     nf = sim.model.n_fluid
     phi = 4 / 3 * np.pi * a**3 / L**3
-    K = 1 / (1 - 1.7601 * phi ** (1 / 3) + phi - 1.5593 * phi**2 + 3.9799 * phi ** (8 / 3))
+    K = hasimoto_K(phi)
     F = nf * 1000.0 * dp**3 * args.gx
     U_ref = F / (6 * np.pi * 1000.0 * args.nu * a * K)
     print(f"{sim.model.n} particles ({nf} fluid), phi = {phi:.4f}, K = {K:.3f}, F = {F:.4e} N, U_ref = {U_ref:.4e} m/s")

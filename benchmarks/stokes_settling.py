@@ -28,10 +28,6 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 
-def haberman_sayre(lam: float) -> float:
-    return (1 - 0.75857 * lam**5) / (1 - 2.1050 * lam + 2.0865 * lam**3 - 1.7068 * lam**5 + 0.72603 * lam**6)
-
-
 def scene(a, Rt, L, nu, ratio, dp, t_end, d):
     spec = importlib.util.spec_from_file_location("tube", HERE.parent / "geometry" / "make_settling_tube.py")
     g = importlib.util.module_from_spec(spec)
@@ -69,12 +65,13 @@ def main(argv=None):
     from lavastruct.scene import scene_from_dict
     from lavastruct.scene.loader import apply_overrides
     from lavastruct.simulation import Simulation
+    from lavastruct.validation.analytic import haberman_sayre_K
 
     wp.init()
     dev = wp.get_device(args.device)
     a, Rt = args.a, args.a / args.lam
     L = 1.5 * Rt  # the disturbance of a tube end decays as exp(-4.47 z / R_t): 1e-3 at 1.5 R_t
-    K = haberman_sayre(args.lam)
+    K = haberman_sayre_K(args.lam)
     v_ref = 2 * (args.ratio - 1) * 9.81 * a**2 / (9 * args.nu) / K
     rows = []
     for adp in args.a_dp:

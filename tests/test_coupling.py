@@ -11,6 +11,7 @@ import warp as wp
 from conftest import DEVICE, column_in_tank, merge
 from lavastruct.scene import scene_from_dict
 from lavastruct.simulation import Simulation
+from lavastruct.validation.analytic import hasimoto_K
 
 RHO, G = 1000.0, 9.81
 
@@ -409,7 +410,7 @@ def test_stokes_settling_in_a_periodic_array():
     sim = Simulation(scene_from_dict(sc), DEVICE)
     cp, nf = sim.coupling, sim.model.n_fluid
     phi = vs / L**3
-    K = 1 / (1 - 1.7601 * phi ** (1 / 3) + phi - 1.5593 * phi**2 + 3.9799 * phi ** (8 / 3))
+    K = hasimoto_K(phi)
     drive = w - cp.mass[0] * g_up  # external force + gravity on the sphere [N], downwards
     rows = []
     while sim.time() < 0.03:

@@ -53,3 +53,18 @@ def erf_halfspace(x, t, T0, Ts, kappa):
     """Half-space at T0 with its surface held at Ts from t = 0: T = Ts + (T0 - Ts) erf(x / (2 sqrt(kappa t)))."""
     x = np.atleast_1d(np.asarray(x, float))
     return Ts + (T0 - Ts) * np.array([erf(xi / (2 * sqrt(kappa * t))) for xi in x])
+
+
+def hasimoto_K(phi):
+    """Drag factor of a simple cubic array of spheres at volume fraction phi, F = 6 pi mu a K U
+    with U the superficial velocity relative to the spheres (Hasimoto 1959, J. Fluid Mech. 5:317;
+    series of Sangani & Acrivos 1982, Int. J. Multiphase Flow 8:343, dilute terms):
+    K = 1 / (1 - 1.7601 phi^(1/3) + phi - 1.5593 phi^2 + 3.9799 phi^(8/3))."""
+    return 1.0 / (1.0 - 1.7601 * phi ** (1 / 3) + phi - 1.5593 * phi**2 + 3.9799 * phi ** (8 / 3))
+
+
+def haberman_sayre_K(lam):
+    """Wall factor of a sphere of radius a on the axis of a tube of radius R_t, lam = a / R_t:
+    v = v_Stokes / K (Haberman & Sayre 1958, references.md),
+    K = (1 - 0.75857 l^5) / (1 - 2.1050 l + 2.0865 l^3 - 1.7068 l^5 + 0.72603 l^6)."""
+    return (1 - 0.75857 * lam**5) / (1 - 2.1050 * lam + 2.0865 * lam**3 - 1.7068 * lam**5 + 0.72603 * lam**6)
