@@ -47,24 +47,17 @@ def main(argv=None):
     from lavastruct.scene import scene_from_dict
     from lavastruct.scene.loader import apply_overrides
     from lavastruct.simulation import Simulation
-    from lavastruct.validation.analytic import hasimoto_K
+    from lavastruct.validation.sphere_array import drag_factor, periodic_sphere_scene, superficial_velocity
 
     wp.init()
     dev = wp.get_device(args.device)
     dp, a, L = args.dp, args.a_dp * args.dp, args.l_dp * args.dp
-    raw = {"name": "sphere_drag", "gravity": [args.gx, 0.0, 0.0],
-           "domain": {"lo": [0, 0, 0], "hi": [L, L, L], "periodic": ["x", "y", "z"]},
-           "solver": {"dp": dp, "t_end": 10.0, "c0": args.c0, "scheme": "semi_implicit"},
-           "material": {"density": 1000.0, "viscosity": {"law": "constant", "nu": args.nu}},
-           "fluid": [{"type": "box", "lo": [0, 0, 0], "hi": [L, L, L], "hydrostatic": False}],
-           "body": [{"name": "sphere", "type": "mesh", "file": str(HERE.parent / "geometry" / "sphere_unit.stl"),
-                     "scale": a, "position": [L / 2] * 3, "density": 3000.0, "mode": "fixed"}],
-           "coupling": {"static_shapes": False, "substeps": 1}}
+    raw = periodic_sphere_scene(dp, a, L, args.nu, 3000.0, "fixed", [args.gx, 0.0, 0.0], args.c0)
     apply_overrides(raw, args.set)
     sim = Simulation(scene_from_dict(raw), args.device)
     nf = sim.model.n_fluid
     phi = 4 / 3 * np.pi * a**3 / L**3
-    K = hasimoto_K(phi)
+    K = drag_factor(a, L)
     F = nf * 1000.0 * dp**3 * args.gx
     U_ref = F / (6 * np.pi * 1000.0 * args.nu * a * K)
     print(f"{sim.model.n} particles ({nf} fluid), phi = {phi:.4f}, K = {K:.3f}, F = {F:.4e} N, U_ref = {U_ref:.4e} m/s")
@@ -74,7 +67,7 @@ def main(argv=None):
         sim.advance(10)
         sim.check_health()
         r = sim.coupling.sync_rows(sim.time())
-        U = float(sim.state.v.numpy()[:nf, 0].mean()) * nf * dp**3 / L**3
+        U = superficial_velocity(sim, L, 0)
         trace.append([sim.time(), U / U_ref, float(r["force"][0, 0]) / F])
         print(f"t = {sim.time():.4f} s, {sim.steps()} steps: U / U_ref = {U / U_ref:.4f}, F_body / F = {trace[-1][2]:.4f}",
               flush=True)
@@ -99,7 +92,8 @@ def pressure_share(sim, wp) -> float:
     solver = next(iter(sim.solvers.values()))
     solver.grid.build(st.x, solver.cell)
     wp.launch(CK.body_loads, dim=cp.nbb, device=m.device,
-              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, st.mu, cp.start, 0], outputs=[cp.body_force])
+              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, st.mu, cp.start, 0],
+              outputs=[cp.body_force])
     return float(cp.body_force.numpy().astype(np.float64).sum(0)[0])
 
 

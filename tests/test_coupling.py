@@ -11,7 +11,7 @@ import warp as wp
 from conftest import DEVICE, column_in_tank, merge
 from lavastruct.scene import scene_from_dict
 from lavastruct.simulation import Simulation
-from lavastruct.validation.analytic import hasimoto_K
+from lavastruct.validation.sphere_array import drag_factor, periodic_sphere_scene, superficial_velocity
 
 RHO, G = 1000.0, 9.81
 
@@ -399,33 +399,26 @@ def test_stokes_settling_in_a_periodic_array():
     w = (rho_s - RHO) * vs * G
     m_s, m_f = rho_s * vs, RHO * (L**3 - vs)
     g_up = w / (m_f + m_s)
-    sc = {"name": "stokes_periodic", "gravity": [0.0, 0.0, g_up],
-          "domain": {"lo": [0, 0, 0], "hi": [L, L, L], "periodic": ["x", "y", "z"]},
-          "solver": {"dp": dp, "t_end": 0.03, "c0": 15.0, "scheme": "semi_implicit", "density_diffusion": "none"},
-          "material": {"density": RHO, "viscosity": {"law": "constant", "nu": nu}},
-          "fluid": [{"type": "box", "lo": [0, 0, 0], "hi": [L, L, L], "hydrostatic": False}],
-          "body": [{"name": "sphere", "type": "mesh", "file": "sphere_unit.stl", "scale": a,
-                    "position": [L / 2] * 3, "density": rho_s, "mode": "free", "external_force": [0.0, 0.0, -w]}],
-          "coupling": {"static_shapes": False, "substeps": 1}}
+    sc = periodic_sphere_scene(dp, a, L, nu, rho_s, "free", [0.0, 0.0, g_up], 15.0, external_force=[0.0, 0.0, -w],
+                               solver={"t_end": 0.03, "density_diffusion": "none"})
     sim = Simulation(scene_from_dict(sc), DEVICE)
-    cp, nf = sim.coupling, sim.model.n_fluid
-    phi = vs / L**3
-    K = hasimoto_K(phi)
+    cp = sim.coupling
+    K = drag_factor(a, L)
     drive = w - cp.mass[0] * g_up  # external force + gravity on the sphere [N], downwards
     rows = []
     while sim.time() < 0.03:
         sim.advance(10)
         sim.check_health()
         r = cp.sync_rows(sim.time())
-        uf = float(sim.state.v.numpy()[:nf, 2].mean())
-        rows.append((sim.time(), float(r["velocity"][0][2]), uf, float(r["force"][0][2])))
+        vz = float(r["velocity"][0][2])
+        rows.append((sim.time(), vz, superficial_velocity(sim, L, 2, vz), float(r["force"][0][2])))
     rows = np.array(rows)
     late = rows[:, 0] >= 0.02
-    U = nf * dp**3 / L**3 * (rows[late, 2] - rows[late, 1]).mean()
+    U = rows[late, 2].mean()
     U_ref = drive / (6 * np.pi * RHO * nu * a * K)
     f_fluid = rows[late, 3].mean()
-    print(f"settling: v_s = {rows[late, 1].mean():+.5f} m/s, fluid {rows[late, 2].mean():+.6f} m/s, U = {U:.5f}, "
-          f"U_ref = {U_ref:.5f} (K = {K:.3f}), U / U_ref = {U / U_ref:.4f}; fluid force / drive = "
-          f"{f_fluid / drive:.4f}; U / U_ref over time {np.round(nf * dp**3 / L**3 * (rows[:, 2] - rows[:, 1]) / U_ref, 3)}")
+    print(f"settling: v_s = {rows[late, 1].mean():+.5f} m/s, U = {U:.5f}, U_ref = {U_ref:.5f} (K = {K:.3f}), "
+          f"U / U_ref = {U / U_ref:.4f}; fluid force / drive = {f_fluid / drive:.4f}; "
+          f"U / U_ref over time {np.round(rows[:, 2] / U_ref, 3)}")
     assert f_fluid / drive == pytest.approx(1.0, abs=0.02)
     assert U / U_ref == pytest.approx(1.0, rel=0.10)
