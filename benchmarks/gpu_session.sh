@@ -11,7 +11,7 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 part=${1:-all}
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$OUT/card.txt"
-if [ "$part" = wall ] || [ "$part" = wall+spheric ] || [ "$part" = all ]; then
+if [ "$part" = wall ] || [ "$part" = wall+spheric ] || [ "$part" = wall+cap ] || [ "$part" = all ]; then
   # issue 11: the real wall at resolution (timing, filtered peak tile loads, dp 0.01 vs 0.005)
   timeout ${WALL_TIMEOUT:-330} python3 benchmarks/wall_resolution.py --device cuda:0 --dp ${WALL_DP:-0.01 0.005} \
     --t-end ${WALL_T_END:-1.0} --out "$OUT/wall_resolution_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -24
@@ -20,6 +20,14 @@ if [ "$part" = spheric ] || [ "$part" = wall+spheric ] || [ "$part" = all ]; the
   # issue 11: SPHERIC Test 2 (Kleefsman et al. 2005) convergence table over three resolutions
   timeout ${SPHERIC_TIMEOUT:-420} python3 benchmarks/spheric_test2.py --device cuda:0 --dp ${SPHERIC_DP:-0.02 0.0133 0.01} \
     --t-end ${SPHERIC_T_END:-2.0} --out "$OUT/spheric_test2_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -24
+fi
+if [ "$part" = cap ] || [ "$part" = wall+cap ] || [ "$part" = all ]; then
+  # issue 12: the crucible with the lava at the viscosity cap from t = 0 (the state the source timed)
+  for dp in ${CAP_DP:-0.008 0.004}; do
+    timeout ${CAP_TIMEOUT:-150} python3 benchmarks/explicit_vs_semi_implicit.py scenarios/crucible_incline.toml --device cuda:0 \
+      --set fluid.0.temperature=1100 --set solver.dp=$dp --steps ${CAP_STEPS:-100} --warmup 3 \
+      --variants explicit semi_implicit --out "$OUT" --tag cap_dp$dp 2>&1 | grep -v "^Warp\|^Module" | tail -6
+  done
 fi
 if [ "$part" = lava ] || [ "$part" = all ]; then
   timeout 200 python3 benchmarks/explicit_vs_semi_implicit.py scenarios/crucible_incline.toml --device cuda:0 \

@@ -95,6 +95,8 @@ class State:
     dt_log: wp.array
     health: wp.array
     vmax: wp.array
+    #: [s] float32 (1,): 0, or the dt held over the current chunk of steps (sph/fluid.py compute_dt)
+    dt_hold: wp.array = None
     extra: dict = field(default_factory=dict)
 
     def fields(self) -> dict[str, wp.array]:
@@ -182,8 +184,8 @@ def build(scene, device: str = "cpu") -> tuple[Model, State]:
                   drho=wp.zeros(n, dtype=float, device=device), mu=f32(np.full(n, mu0)), active=i32(np.ones(n)),
                   dt=f32([s.dt_max]), t=wp.zeros(1, dtype=wp.float64, device=device),
                   step=wp.zeros(1, dtype=wp.int32, device=device), dt_terms=f32(np.full(4, 1e30)),
-                  dt_log=f32(np.zeros(5)), health=wp.zeros(6, dtype=wp.int32, device=device),
-                  vmax=wp.zeros(1, dtype=float, device=device))
+                  dt_log=f32([0, 0, 0, 0, 0, 1]), health=wp.zeros(8, dtype=wp.int32, device=device),
+                  vmax=wp.zeros(1, dtype=float, device=device), dt_hold=wp.zeros(1, dtype=float, device=device))
     for spec in plan.fields:
         if spec.name.startswith(("cg_", "body_")):
             continue  # owned by the linear solver / the body coupling, allocated there

@@ -15,12 +15,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import warp as wp
 
 from .errors import BlowUpError
 from .model import build, kinetic_energy
 from .scene.loader import scene_to_dict
-from .solve.integrators import ExplicitSolver, SemiImplicitSolver, make_extensions
+from .health import Health
+from .stepper import Stepper
 
 log = logging.getLogger("lavastruct")
 
@@ -43,95 +45,58 @@ class RunSummary:
 
 
 class Simulation:
-    """Build once, then ``advance(n)`` steps or ``run(...)`` to t_end."""
+    """Build once, then ``advance(n)`` steps or ``run(...)`` to t_end.
+
+    Composed of a :class:`~lavastruct.stepper.Stepper` (solvers, effects, graphs, held dt: the
+    steps between syncs), a :class:`~lavastruct.health.Health` (the diagnosis at each sync) and the
+    run loop below, which records at syncs (frames, diagnostics, body rows, probes, checkpoints)."""
 
     def __init__(self, scene, device: str = "cpu"):
         self.scene = scene
         self.device = device
         self.model, self.state = build(scene, device)
-        s = scene.solver
-        self.solvers = {}
-        self.extensions = make_extensions(self.model, self.state)
-        if s.scheme in ("explicit", "auto"):
-            self.solvers["explicit"] = ExplicitSolver(self.model, self.state, self.extensions)
-        if s.scheme in ("semi_implicit", "auto"):
-            self.solvers["semi_implicit"] = SemiImplicitSolver(self.model, self.state, self.extensions)
-        self.scheme = "explicit" if s.scheme == "auto" else s.scheme
-        self._graphs: dict[str, object] = {}
-        self._use_graph = s.cuda_graph and wp.get_device(device).is_cuda
-        if any(getattr(e, "needs_host_dt", False) for e in self.extensions):
-            self._use_graph = False  # Newton's step takes dt on the host (coupling/newton_coupling.py)
-        self.coupling = next((e for e in self.extensions if hasattr(e, "sync_rows")), None)
-        # [[probe]] sampling (sph/probes.py): device ring buffer, read at every sync
-        self.probes = next((e for e in self.extensions if getattr(e, "is_probe_sampler", False)), None)
+        self.stepper = Stepper(self.model, self.state, device)
+        self.health = Health(self.model, self.state, self.stepper)
+        self.solvers = self.stepper.solvers
+        self.extensions = self.stepper.extensions
+        self.coupling = self.stepper.coupling
+        self.probes = self.stepper.probes
+        self.steps_by_scheme = self.stepper.steps_by_scheme
         self._cost = {k: None for k in self.solvers}  # measured wall seconds per step
-        self.steps_by_scheme = {k: 0 for k in self.solvers}
         #: set (to the signal number) by the CLI's SIGINT / SIGTERM handler: the run stops at the next sync
         self.stop_signal: int | None = None
         #: (path, t, step) of the last checkpoint this run wrote (None: none yet)
         self.last_checkpoint: tuple | None = None
         self._resume: dict | None = None  # host counters read from a checkpoint by restore()
 
-    # -- stepping ---------------------------------------------------------------------------
+    @property
+    def scheme(self) -> str:
+        return self.stepper.scheme
+
+    @scheme.setter
+    def scheme(self, value: str):
+        self.stepper.scheme = value
+
+    # -- stepping (lavastruct/stepper.py) ---------------------------------------------------
     def step(self):
-        solver = self.solvers[self.scheme]
-        if not self._use_graph:
-            solver.step()
-            return
-        g = self._graphs.get(self.scheme)
-        if g is None:
-            solver.step()  # this step runs uncaptured: it compiles modules and sizes the hash grid
-            wp.synchronize_device(self.device)
-            with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
-                solver.step()  # recorded, not run: the graph serves the following steps
-            self._graphs[self.scheme] = cap.graph
-            return
-        wp.capture_launch(g)
+        self.stepper.advance(1)
 
     def advance(self, n: int):
-        for _ in range(n):
-            self.step()
-        self.steps_by_scheme[self.scheme] += n
+        self.stepper.advance(n)
 
     # -- host-side reads (only at sync points) -----------------------------------------------
     def time(self) -> float:
-        return float(self.state.t.numpy()[0])
+        return self.stepper.time()
 
     def dt(self) -> float:
-        return float(self.state.dt.numpy()[0])
+        return self.stepper.dt()
 
     def steps(self) -> int:
-        return int(self.state.step.numpy()[0])
+        return self.stepper.steps()
 
     def check_health(self):
-        """Raise BlowUpError if a step since the last call had a NaN / overspeed particle or a collapsed
-        dt. Counts are of particles in the worst step (sph/fluid.py compute_dt), reset here once read."""
-        h = self.state.health.numpy().copy()  # on the CPU numpy() is a view of the array, reset below
-        n_nan, n_fast = max(h[0], h[4]), max(h[1], h[5])
-        reset = h.copy()
-        reset[[0, 1, 3, 4, 5]] = 0
-        self.state.health.assign(reset)
-        if n_nan or n_fast or h[3]:
-            t, step = self.time(), self.steps()
-            vmax = float(self.state.vmax.numpy()[0])
-            log_ = self.state.dt_log.numpy()
-            parts = []
-            if n_nan:
-                parts.append(f"{n_nan} particle(s) with NaN/inf position, velocity or density")
-            if n_fast:
-                parts.append(f"{n_fast} particle(s) faster than v_limit = {self.model.v_limit:.4g} m/s "
-                             f"(max {vmax:.4g} m/s)")
-            if h[3]:
-                parts.append(f"time step collapsed to {log_[0]:.3g} s, below dt_min = {self.scene.solver.dt_min:.3g} s "
-                             f"(limits: acceleration {log_[1]:.3g} s, sound {log_[2]:.3g} s, viscous {log_[3]:.3g} s); "
-                             f"stopped at the last step above it")
-            hint = ""
-            if n_fast or n_nan:
-                if self.scheme == "explicit" and log_[3] < log_[2]:
-                    hint = " The viscous limit dominates: try solver.scheme = \"semi_implicit\"."
-                else:
-                    hint = " Check c0 (solver.c0) against the flow speed, dp, and the CFL coefficients."
-            raise BlowUpError(f"blow-up at t = {t:.6g} s, step {step}: " + "; ".join(parts) + "." + hint)
+        """Raise BlowUpError if a step since the last call blew up (lavastruct/health.py)."""
+        self.health.check()
 
     def linear_stats(self) -> dict:
         s = self.solvers.get("semi_implicit")
@@ -139,10 +104,13 @@ class Simulation:
 
     def diagnostics(self) -> dict:
         lg = self.state.dt_log.numpy()
-        row = dict(t=self.time(), step=self.steps(), dt=float(lg[0]), dt_acceleration=float(lg[1]),
-                   dt_sound=float(lg[2]), dt_viscous=float(lg[3]), kinetic_energy=kinetic_energy(self.model, self.state),
+        row = dict(t=self.time(), step=self.steps(), dt=float(self.state.dt.numpy()[0]), dt_limit=float(lg[0]),
+                   dt_acceleration=float(lg[1]), dt_sound=float(lg[2]), dt_viscous=float(lg[3]),
+                   kinetic_energy=kinetic_energy(self.model, self.state),
                    vmax=float(self.state.vmax.numpy()[0]), lost=int(self.state.health.numpy()[2]),
                    scheme=0 if self.scheme == "explicit" else 1)
+        if self.stepper.hold:
+            row.update(dt_held=self.stepper.held, dt_held_over_limit=self.health.held_over_limit)
         ls = self.linear_stats()
         if ls:
             row.update(cg_solves=ls["solves"], cg_iterations=ls["iterations"], cg_not_converged=ls["not_converged"],
@@ -225,6 +193,11 @@ class Simulation:
 
         def put(dst, name):
             src = arrays.get(name)
+            if src is not None and name in ("dt_log", "health") and src.shape[0] < dst.shape[0]:
+                pad = np.zeros(dst.shape[0] - src.shape[0], src.dtype)  # a checkpoint of before the held dt
+                if name == "dt_log":
+                    pad[:] = 1.0
+                src = np.concatenate([src, pad])
             if src is None or src.shape[:1] != tuple(dst.shape)[:1]:
                 raise SceneError(f"{path}: array {name!r} has shape {None if src is None else src.shape}, the "
                                  f"scene builds {dst.shape}; cannot resume")

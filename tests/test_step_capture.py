@@ -4,8 +4,9 @@ state equals, bit for bit, the state of the same scene stepped without capture. 
 device back (a .numpy(), a host-side branch on a device value) would record a stale value at capture
 time, and the replay would drift from the uncaptured run. The kernel launches of one step are
 counted and printed per scene. Scenes are coarsened where they are large (CPU-sized; the launch
-sequence does not depend on dp). Scenes with bodies are not capturable yet: Newton's SolverXPBD
-takes dt on the host, one device read per step (coupling/newton_coupling.py, "Limits")."""
+sequence does not depend on dp). Scenes with bodies: Newton's SolverXPBD takes dt on the host, so
+they are captured with the dt held over the chunk (solver.dt_hold, lavastruct/stepper.py); the same
+replay test holds for them, and a held step reads nothing back from the device."""
 
 from pathlib import Path
 
@@ -58,3 +59,73 @@ def test_a_captured_step_replays_the_uncaptured_one(name, ov, monkeypatch):
         assert np.array_equal(getattr(a.state, k).numpy(), getattr(b.state, k).numpy()), k
     for k, arr in a.state.extra.items():
         assert np.array_equal(arr.numpy(), b.state.extra[k].numpy()), k
+
+
+COUPLED = [("floating_block", ["solver.dp=0.04"]), ("wall_impact_small", []), ("wall_impact", ["solver.dp=0.04"])]
+
+
+@pytest.mark.parametrize("name,ov", COUPLED, ids=[n for n, _ in COUPLED])
+def test_a_coupled_step_with_a_held_dt_is_captured(name, ov, monkeypatch):
+    """Held dt: after the adaptive first step, a coupled step launches kernels only (no .numpy(), no
+    synchronize: counted with spies over a whole step), and a graph recorded from it replays the
+    uncaptured steps bit for bit, bodies included (Newton's pose and velocity arrays)."""
+    ov = ov + ['solver.dt_hold="on"']
+    a, b = _sim(name, ov), _sim(name, ov)
+    assert a.coupling is not None and a.stepper.hold
+    a.advance(2)  # step 1 adaptive (no limit known yet), step 2 held: both pick the same ladder rung
+    b.advance(2)
+    held = a.stepper.held
+    assert held > 0 and held == b.stepper.held and a.coupling.host_dt == held
+    assert held <= a.model.scene.solver.dt_hold_safety * float(a.state.dt_log.numpy()[0]) * (1 + 1e-6)
+    sa, sb = a.solvers[a.scheme], b.solvers[b.scheme]
+    reads = []
+    real_numpy, real_sync, real_sync_dev = wp.array.numpy, wp.synchronize, wp.synchronize_device
+    monkeypatch.setattr(wp.array, "numpy", lambda self: reads.append("numpy") or real_numpy(self))
+    monkeypatch.setattr(wp, "synchronize", lambda *a_, **k: reads.append("sync") or real_sync(*a_, **k))
+    monkeypatch.setattr(wp, "synchronize_device", lambda *a_, **k: reads.append("sync") or real_sync_dev(*a_, **k))
+    sa.step()
+    monkeypatch.undo()
+    assert reads == [], f"{name}: a held coupled step read the device back: {reads}"
+    for _ in range(3):
+        sa.step()
+    with wp.ScopedCapture(device=DEVICE, force_module_load=False) as cap:
+        sb.step()                      # recorded, not run
+    for _ in range(4):
+        wp.capture_launch(cap.graph)
+    assert a.steps() == b.steps() == 6
+    assert float(a.state.dt.numpy()[0]) == pytest.approx(held, rel=1e-6)
+    for k in ("x", "v", "rho", "p", "t", "dt", "step"):
+        assert np.array_equal(getattr(a.state, k).numpy(), getattr(b.state, k).numpy()), k
+    for k in ("body_q", "body_qd"):
+        assert np.array_equal(getattr(a.coupling.s0, k).numpy(), getattr(b.coupling.s0, k).numpy()), k
+    print(f"{name}: held dt {held:.4g} s, {a.model.n} particles")
+
+
+def test_a_held_dt_above_the_limit_is_counted_and_lowers_the_next_chunk():
+    """compute_dt with a held dt: the step takes the held value; when the step's own limit is below
+    it, health[6] counts the step and dt_log[5] keeps limit / held; Health lowers the stepper's
+    safety factor by min(0.8, ratio) and the next rung is below the new safety x limit."""
+    from lavastruct.sph import fluid as F
+
+    sim = _sim("wall_impact_small", ['solver.dt_hold="on"'])
+    st, s = sim.state, sim.scene.solver
+    c = s.cfl
+    h = sim.model.h
+    # limits: acceleration C1 sqrt(h/|a|) with |a| = 1 m/s^2, sound C2 h / c with c = 25 m/s
+    st.dt_terms.assign(np.array([h / 1.0, h / 25.0, 1e30, 1e30], np.float32))
+    limit = min(c.C1 * np.sqrt(h), c.C2 * h / 25.0, s.dt_max)
+    held = 1.25 * limit
+    st.dt_hold.fill_(held)
+    wp.launch(F.compute_dt, dim=1, device=DEVICE,
+              inputs=[st.dt_terms, c.C1, c.C2, c.C3, c.C4, 0, 0, s.dt_max, s.dt_min, st.dt_hold],
+              outputs=[st.dt, st.t, st.step, st.dt_log, st.health])
+    assert float(st.dt.numpy()[0]) == pytest.approx(held, rel=1e-6)
+    assert int(st.health.numpy()[6]) == 1
+    assert float(st.dt_log.numpy()[5]) == pytest.approx(1 / 1.25, rel=1e-5)
+    assert float(st.dt_log.numpy()[0]) == pytest.approx(limit, rel=1e-5)
+    safety0 = sim.stepper.safety
+    sim.check_health()                        # no blow-up: logged, counted, safety lowered
+    assert sim.health.held_over_limit == 1 and int(st.health.numpy()[6]) == 0
+    assert sim.stepper.safety == pytest.approx(safety0 * 0.8)
+    k, dt = sim.stepper.held_dt(limit)
+    assert dt <= sim.stepper.safety * limit * (1 + 1e-9) and dt > sim.stepper.safety * limit * 2 ** (-1 / 16)

@@ -36,8 +36,10 @@ schemes) never enters one step. Under-relaxation w < 1 lowers the bound further 
 the pressure noise on very light bodies (at the cost of lagging the load by ~1/w steps and
 breaking exact momentum exchange); substeps only refine the contact / joint dynamics.
 
-Limits: Newton's step takes dt on the host, so ``correct`` reads state.dt (one float) per
-step: coupled scenes are not captured in CUDA graphs (``needs_host_dt``). Dummy boundaries
+Limits: Newton's step takes dt on the host (``needs_host_dt``). With the dt held over each chunk of
+steps between syncs (solver.dt_hold, lavastruct/stepper.py; on by default for coupled scenes on
+CUDA) the host value ``host_dt`` is that dt and the coupled step is captured in a CUDA graph;
+otherwise ``correct`` reads state.dt (one float) per step and the step is not captured. Dummy boundaries
 extrapolate wall pressure with gravity only (no body-acceleration term of Adami et al. eq. 27).
 """
 
@@ -71,6 +73,8 @@ class NewtonCoupling(Extension):
         self.nbb = model.n_body_particles
         self.start = model.body_start
         self.relax = float(c.relaxation)
+        #: [s] the dt held over the current chunk of steps (lavastruct/stepper.py), or None: read state.dt
+        self.host_dt: float | None = None
         self.substeps = int(c.substeps)
 
         builder = newton.ModelBuilder(gravity=tuple(float(g) for g in scene.gravity))
@@ -308,7 +312,8 @@ class NewtonCoupling(Extension):
                   outputs=[self.F_app, self.T_app, self.impulse, self.released, self.joint_enabled,
                            self.s0.body_f, self.s1.body_f])
         self._record()
-        self.advance_bodies(float(st.dt.numpy()[0]))  # Newton takes dt on the host (see module doc)
+        # Newton takes dt on the host: the chunk's held dt (capturable), else one device read per step
+        self.advance_bodies(self.host_dt if self.host_dt is not None else float(st.dt.numpy()[0]))
         wp.launch(K.body_status, dim=self.nb, device=dev,
                   inputs=[self.s0.body_q, self.nm.body_com, self.com0, self.quat0, self.up, self.slide,
                           self.lift, self.cos_topple, self.released], outputs=[self.status])

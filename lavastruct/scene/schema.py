@@ -105,6 +105,13 @@ class SolverConfig:
     v_limit: float = param(0.0, unit="m/s", doc="a speed above this is a blow-up (0 = 2 c0)", ge=0)
     sync_interval: int = param(20, doc="steps between host reads of time and health (output, progress)", gt=0)
     cuda_graph: bool = param(True, doc="capture a step in a CUDA graph when running on CUDA")
+    dt_hold: str = param("auto", choices=("auto", "on", "off"),
+                         doc="hold dt fixed over each chunk of sync_interval steps, at the largest of dt_max "
+                             "2^(-k/16) below dt_hold_safety x the last step's limit, so that a step with bodies "
+                             "(Newton takes dt on the host) is captured in a CUDA graph; a held dt above a step's "
+                             "own limit is counted and lowers the next chunk's; auto: on for scenes with bodies "
+                             "when the step would otherwise be captured (CUDA, cuda_graph)")
+    dt_hold_safety: float = param(0.9, doc="held dt / the last step's dt limit (dt_hold)", gt=0, le=1)
     skip_dry_boundary: bool = param(True, doc="boundary particles with no fluid within the kernel support skip "
                                               "their neighbour loops (same results; false: every boundary "
                                               "particle runs them, for comparison)")

@@ -104,7 +104,8 @@ class _Base:
         m, st, c = self.model, self.state, self.cfl
         s = m.scene.solver
         wp.launch(F.compute_dt, dim=1, device=m.device,
-                  inputs=[st.dt_terms, c.C1, c.C2, c.C3, c.C4, use_viscous, self.use_thermal, s.dt_max, s.dt_min],
+                  inputs=[st.dt_terms, c.C1, c.C2, c.C3, c.C4, use_viscous, self.use_thermal, s.dt_max, s.dt_min,
+                          st.dt_hold],
                   outputs=[st.dt, st.t, st.step, st.dt_log, st.health])
 
     def _begin(self):

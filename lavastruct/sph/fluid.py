@@ -6,9 +6,11 @@ Arrays (N = fluid + boundary particles, fluid first):
   x, v [m, m/s] vec3 (N,); rho [kg/m^3], p [Pa], mass [kg], mu [Pa s] float32 (N,);
   kind, active int32 (N,); v_wall [m/s] vec3 (N,); a [m/s^2] vec3 (N,);
   drho [kg/m^3/s] float32 (N,); dt_terms float32 (4,): min over fluid of h/|a| [s^2],
-  h/c [s], h^2/nu [s], thermal [s]; health int32 (6,): NaN count, overspeed count,
+  h/c [s], h^2/nu [s], thermal [s]; health int32 (8,): NaN count, overspeed count,
   particles lost through the domain faces, collapsed time steps, the largest NaN and overspeed
-  counts of a step since the last host read (compute_dt); vmax float32 (1,) [m/s].
+  counts of a step since the last host read (compute_dt), steps whose held dt exceeded their limit
+  (compute_dt), unused; dt_log float32 (6,): dt, its acceleration, sound, viscous and thermal
+  limits [s], the smallest limit / held-dt ratio since the last host read [-]; vmax float32 (1,) [m/s].
 """
 
 from __future__ import annotations
@@ -349,16 +351,20 @@ def wrap_and_check(P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=w
 
 @wp.kernel
 def compute_dt(dt_terms: wp.array(dtype=float), C1: float, C2: float, C3: float, C4: float, use_viscous: int,
-               use_thermal: int, dt_max: float, dt_min: float, dt: wp.array(dtype=float),
-               t: wp.array(dtype=wp.float64), step: wp.array(dtype=wp.int32), dt_log: wp.array(dtype=float),
-               health: wp.array(dtype=wp.int32)):
+               use_thermal: int, dt_max: float, dt_min: float, dt_hold: wp.array(dtype=float),
+               dt: wp.array(dtype=float), t: wp.array(dtype=wp.float64), step: wp.array(dtype=wp.int32),
+               dt_log: wp.array(dtype=float), health: wp.array(dtype=wp.int32)):
     """dt = min(C1 sqrt(h/|a|), C2 h/c, [C3 rho h^2/mu], [C4 rho c_p h^2/k], dt_max) (GPUSPH);
     advances t and the step counter. dt_log keeps [dt, accel, sound, viscous, thermal] limits.
     A dt below dt_min is a blow-up: health[3] counts it and the step is frozen (dt = 0, t and the
     step counter stay), so the state the host reads at the next sync is the last healthy one.
     health[0], health[1] hold the NaN / overspeed counts of one step (wrap_and_check): the previous
     step's go into their maxima health[4], health[5] and are reset here (counts of particles, not of
-    particle-steps)."""
+    particle-steps).
+    dt_hold (1,) [s]: when > 0 the step takes this dt instead of the limit (a dt held over a chunk of
+    steps between host syncs, so that a coupled step, whose rigid solver takes dt on the host, can be
+    captured; lavastruct/stepper.py). A held dt above the step's own limit is counted in health[6]
+    and the smallest limit / held ratio is kept in dt_log[5]; the host lowers the next chunk's dt."""
     health[4] = wp.max(health[4], health[0])
     health[5] = wp.max(health[5], health[1])
     health[0] = 0
@@ -381,6 +387,12 @@ def compute_dt(dt_terms: wp.array(dtype=float), C1: float, C2: float, C3: float,
         wp.atomic_add(health, 3, 1)
         dt[0] = 0.0
         return
+    held = dt_hold[0]
+    if held > 0.0:
+        if d < held:
+            health[6] = health[6] + 1
+            dt_log[5] = wp.min(dt_log[5], d / held)
+        d = held
     dt[0] = d
     t[0] = t[0] + wp.float64(d)
     step[0] = step[0] + 1

@@ -1,0 +1,132 @@
+"""The stepper: the solvers of a scene's schemes and the effects they share, advancing one State by
+chunks of steps between host syncs, each chunk replayed from a captured CUDA graph.
+
+Between two syncs ``advance(n)`` only launches kernels (or replays a graph). The first step of a
+scheme runs uncaptured (it compiles modules and sizes the hash grid); the next is recorded and its
+graph serves the following steps.
+
+Held dt (``solver.dt_hold``). Newton's SolverXPBD takes dt as a host float, so a step with bodies
+that reads dt back from the device (one read per step) cannot be captured. In hold mode the host
+picks, at each sync, the chunk's dt from the last step's limit (sph/fluid.py compute_dt: dt_log[0]):
+
+    dt_held = dt_max 2^(-k/16),  k = ceil(16 log2(dt_max / (safety dt_limit))),  k >= 0,
+
+a ladder so that a graph recorded for one value serves every chunk at that value. The device takes
+dt_held for every step of the chunk (state.dt_hold), the bodies are advanced by the same host value
+(coupling ``host_dt``); a step whose own limit fell below dt_held is counted (health[6], smallest
+ratio in dt_log[5]) and the host lowers the safety factor for the following chunks (``Health``).
+With safety 0.9 the held dt is on average 0.9 x 2^(-1/32) = 0.88 of the adaptive one: the price, in
+steps, of a captured coupled step.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import warp as wp
+
+from .solve.integrators import make_extensions, make_solver
+
+log = logging.getLogger("lavastruct")
+
+#: rungs of the held-dt ladder per factor 2 (dt_max 2^(-k/LADDER))
+LADDER = 16
+
+
+class Stepper:
+    """Solvers of the scene's schemes (``auto``: both) sharing one set of effects; ``advance(n)``."""
+
+    def __init__(self, model, state, device: str):
+        self.model, self.state, self.device = model, state, device
+        s = model.scene.solver
+        self.extensions = make_extensions(model, state)
+        names = ("explicit", "semi_implicit") if s.scheme == "auto" else (s.scheme,)
+        self.solvers = {k: make_solver(model, state, k, self.extensions) for k in names}
+        self.scheme = "explicit" if s.scheme == "auto" else s.scheme
+        self.coupling = next((e for e in self.extensions if hasattr(e, "sync_rows")), None)
+        # [[probe]] sampling (sph/probes.py): device ring buffer, read at every sync
+        self.probes = next((e for e in self.extensions if getattr(e, "is_probe_sampler", False)), None)
+        host_dt = any(getattr(e, "needs_host_dt", False) for e in self.extensions)
+        capture = bool(s.cuda_graph) and wp.get_device(device).is_cuda
+        self.hold = s.dt_hold == "on" or (s.dt_hold == "auto" and host_dt and capture)
+        self.use_graph = capture and (self.hold or not host_dt)
+        self.safety = float(s.dt_hold_safety)
+        self.held = 0.0          # [s] the dt held over the current chunk (0: adaptive)
+        self._graphs: dict[tuple, object] = {}
+        self.steps_by_scheme = {k: 0 for k in self.solvers}
+
+    # -- held dt ------------------------------------------------------------------------
+    def held_dt(self, limit: float) -> tuple[int, float]:
+        """(k, dt_max 2^(-k/LADDER)): the largest rung of the ladder at or below safety x limit [s]."""
+        dt_max = float(self.model.scene.solver.dt_max)
+        target = self.safety * float(limit)
+        if not target > 0.0 or not math.isfinite(target):
+            return 0, dt_max
+        k = max(0, math.ceil(LADDER * math.log2(dt_max / target) - 1e-9))
+        return k, dt_max * 2.0 ** (-k / LADDER)
+
+    def _begin_chunk(self) -> int | None:
+        """At a host sync, hold mode: set the chunk's dt on the device and for the bodies. Returns the
+        ladder rung (the graph key), None when the step is adaptive (before the first step)."""
+        if not self.hold:
+            return None
+        if int(self.state.step.numpy()[0]) == 0:
+            self._set_held(0.0)  # no limit known yet: the first step is adaptive (and uncaptured)
+            return None
+        k, dt = self.held_dt(float(self.state.dt_log.numpy()[0]))
+        self._set_held(dt)
+        return k
+
+    def _set_held(self, dt: float):
+        self.held = dt
+        self.state.dt_hold.fill_(dt)
+        if self.coupling is not None:
+            self.coupling.host_dt = dt if dt > 0.0 else None
+
+    # -- stepping -----------------------------------------------------------------------
+    def step(self, key=None):
+        solver = self.solvers[self.scheme]
+        if not self.use_graph or (self.hold and key is None):
+            solver.step()
+            return
+        g = self._graphs.get((self.scheme, key))
+        if g is None:
+            solver.step()  # this step runs uncaptured: it compiles modules and sizes the hash grid
+            wp.synchronize_device(self.device)
+            with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
+                solver.step()  # recorded, not run: the graph serves the following steps
+            self._graphs[(self.scheme, key)] = cap.graph
+            return
+        wp.capture_launch(g)
+
+    def advance(self, n: int):
+        """n steps; host reads only before the first (hold mode: the chunk's dt)."""
+        key = self._begin_chunk()
+        done = 0
+        if self.hold and key is None and n > 0:
+            self.step(None)  # adaptive first step: its limits set the held dt of the rest
+            done = 1
+            key = self._begin_chunk()
+        for _ in range(n - done):
+            self.step(key)
+        self.steps_by_scheme[self.scheme] += n
+
+    # -- host-side reads (only at sync points) -------------------------------------------
+    def time(self) -> float:
+        return float(self.state.t.numpy()[0])
+
+    def dt(self) -> float:
+        return float(self.state.dt.numpy()[0])
+
+    def steps(self) -> int:
+        return int(self.state.step.numpy()[0])
+
+    def lower_safety(self, ratio: float):
+        """A held dt exceeded a step's limit (smallest limit / held = ``ratio``): the next chunks hold
+        min(0.8, ratio) x the current safety (at least 0.25)."""
+        self.safety = max(0.25, self.safety * min(0.8, float(ratio) if np.isfinite(ratio) else 0.8))
+
+
+__all__ = ["Stepper", "LADDER"]
