@@ -41,9 +41,11 @@ def run_one(dp: float, device: str, t_end: float, run_dir: Path, extra: list[str
     scene = load_scene(SCENE, overrides)
     sim = Simulation(scene, device)
     dev = wp.get_device(device)
-    # one step outside the timing compiles the kernels and sizes the hash grid; the probe ring holds
-    # sync_interval rows, so its first sample (t = dt, before any water moves) is overwritten (logged)
+    # one step outside the timing compiles the kernels and sizes the hash grid; its probe sample
+    # (t = 0, before any water moves) is drained so the ring of sync_interval rows never overflows
     sim.advance(1)
+    if sim.probes is not None:
+        sim.probes.read()
     wp.synchronize_device(dev)
     summary = sim.run(run_dir, progress=False)
     m = S.compare_run(run_dir)
