@@ -177,6 +177,8 @@ def test_sweep_killed_and_restarted(files, full_sweep):
     ("study", ["--vary", "solver.dp"], None, "solver.dp"),
     ("study", ["--vary", "material.viscosity.nu=1e-6,-1e-6"], None, "material.viscosity.nu"),
     ("study", ["--vary", "solver.dp=1e-4", "--metric", "nope"], None, "--metric"),
+    ("study", ["--vary", "solver.dp=1e-4", "--metric", "front:w"], None, "--metric"),
+    ("study", ["--vary", "solver.dp=1e-4", "--device", "gpu0"], None, "--device"),
     ("sweep", [], '[sweep.params]\n"solver.foo" = { values = [1, 2] }\n', "solver.foo"),
     ("sweep", ["--samples", "2"], '[sweep.params]\n"material.viscosity.nu" = { dist = "uniform", lo = 2e-6, '
      'hi = 1e-6 }\n', "material.viscosity.nu"),
@@ -241,3 +243,147 @@ def test_series_error_and_hydrostatic_reference():
     scene = load_scene(Path(__file__).resolve().parents[1] / "scenarios" / "wall_impact_small.toml")
     # rel 1e-6: the tile mesh (STL) stores float32 vertices, its bottom is at -7e-10 m, not 0
     assert M.hydrostatic_reference(scene) == pytest.approx(2350 * 9.81 * 0.2 * 0.25**2 / 2, rel=1e-6)
+
+
+# -- Huppert front: an analytic reference ------------------------------------------------------------------
+def test_huppert_front_study(tmp_path):
+    """--metric huppert_front over solver.dp = 0.015, 0.01 of the Huppert (1982) current of
+    validation/huppert.py (write_scene: the similarity profile at t0 = 0.445 s, x_N = 0.3 m, A = 0.0144 m^2,
+    nu = 0.01 m^2/s, at rest, dummy walls, run to similarity time 2.5 t0; periodic width 0.09 m, the
+    narrowest multiple of both dp at least twice the kernel support 4h = 0.078 m of dp = 0.015).
+
+    Tolerance: the finest member (dp = 0.01, the dp of tests/test_lava_flows.py's Huppert test) must have its
+    front within 5% of Huppert's x_N = 1.411 (g A^3 t / 3 nu)^(1/5), the tolerance that test asserts on the
+    same front (leading particle + dp/2) at the same dp, and its justification (issue 4: a front a few
+    particles thick, +4.2% measured there) holds here: this scene differs from it by its start at rest
+    (no lubrication velocity: the nose starts slower, measured +2.85% at width 6 dp instead of +4.17%)
+    and its width (periodic, the same quasi-2D current). Measured here: dp 0.015 +2.4%, dp 0.01 +2.8%:
+    at these few-particle-thick noses the error does not fall with dp (benchmarks/huppert_resolution.py
+    follows it to finer dp on a GPU), so only finiteness is asserted of the coarse member."""
+    from lavastruct.scene import load_scene
+    from lavastruct.validation import huppert as H
+
+    scene = H.write_scene(tmp_path / "scene", dp=0.01, n_y=9)
+    ref = H.scene_reference(load_scene(scene))
+    # the mesh's area (200-point polygon of the concave profile) and front give t0 of huppert_scene back:
+    # t0 ~ A^-3, the polygon's area is 0.07% short of A = 0.0144 -> 0.2%
+    assert ref["t0"] == pytest.approx(H.start_time(0.3, 0.0144, 0.01), rel=5e-3)
+    assert ref["width"] == pytest.approx(0.09) and ref["nu"] == 0.01
+    out = tmp_path / "study"
+    rc = main(["study", str(scene), "--vary", "solver.dp=0.015,0.01", "--metric", "huppert_front",
+               "--out", str(out), "--workers", "2", "--no-progress"])
+    assert rc == 0
+    rows = _rows(out / "study.csv")
+    print("huppert_front:", [(r["solver.dp"], r["error"], r["wall_s"], r["particles"]) for r in rows])
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    err = [float(r["error"]) for r in rows]
+    assert all(math.isfinite(e) and e >= 0 for e in err)
+    assert err[1] < 0.05
+    assert json.loads((out / "study.json").read_text())["reference"] == "analytic"
+
+
+def test_huppert_front_needs_a_current(files, tmp_path, capsys):
+    """huppert_front on a scene that is not a Huppert current (Poiseuille: gravity along x): exit 2, nothing
+    written."""
+    out = tmp_path / "out"
+    assert main(["study", str(files / "pois.toml"), "--vary", "solver.dp=1e-4", "--metric", "huppert_front",
+                 "--out", str(out), "--no-progress"]) == 2
+    assert "huppert_front" in capsys.readouterr().err and not out.exists()
+
+
+# -- Parquet -------------------------------------------------------------------------------------------------
+def test_sweep_parquet_matches_csv(full_sweep):
+    """sweep.parquet (pyarrow, in the test and study extras) holds the rows of sweep.csv."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    t = pq.read_table(full_sweep / "sweep.parquet").to_pylist()
+    rows = _rows(full_sweep / "sweep.csv")
+    assert [r["id"] for r in t] == [r["id"] for r in rows]
+    assert [r["status"] for r in t] == [r["status"] for r in rows] == ["ok", "bad-input", "ok", "ok"]
+    for a, b in zip(t, rows):
+        assert a["material.viscosity.nu"] == float(b["material.viscosity.nu"])
+        if b["status"] == "ok":
+            assert a["poiseuille_l2"] == pytest.approx(float(b["poiseuille_l2"]), rel=1e-5)  # CSV: 6 digits
+        else:
+            assert a["poiseuille_l2"] is None and "material.viscosity.nu" in a["reason"]
+    assert "pyarrow" not in (full_sweep / "sweep.md").read_text()
+
+
+def test_parquet_note_without_pyarrow(tmp_path, monkeypatch):
+    from lavastruct.study import tables as T
+
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import fails as if not installed
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    note = T.write_parquet([{"a": 1.0}], ["a"], tmp_path / "x.parquet")
+    assert "pip install pyarrow" in note and ".[study]" in note
+    assert not (tmp_path / "x.parquet").exists()
+
+
+def test_parquet_mixed_column(tmp_path):
+    """A column whose values pyarrow cannot type as one (a grid axis of numbers and words) is written as
+    text, not a crash after every member has run."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    from lavastruct.study import tables as T
+
+    rows = [{"k": 1.5, "s": "ok"}, {"k": "semi_implicit", "s": "ok"}, {"k": None, "s": None}]
+    assert T.write_parquet(rows, ["k", "s"], tmp_path / "x.parquet") is None
+    assert pq.read_table(tmp_path / "x.parquet").to_pydict() == {"k": ["1.5", "semi_implicit", None],
+                                                               "s": ["ok", "ok", None]}
+
+
+# -- --scheduler ADDRESS -------------------------------------------------------------------------------------
+def test_study_on_an_existing_scheduler(files):
+    """--scheduler: the members run as tasks on a cluster the caller started (here a LocalCluster of one
+    in-process worker); a scheduler plugin records the tasks it saw finish; the cluster is not closed."""
+    from dask.distributed import LocalCluster
+    from distributed.diagnostics.plugin import SchedulerPlugin
+
+    class Seen(SchedulerPlugin):
+        def __init__(self):
+            self.done = []
+
+        def transition(self, key, start, finish, *args, **kwargs):
+            if finish == "memory":
+                self.done.append(str(key))
+
+    seen = Seen()
+    out = files / "study_scheduler"
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        cluster.scheduler.add_plugin(seen)
+        rc = main(["study", str(files / "pois.toml"), "--vary", f"solver.dp={L / 6!r},{L / 8!r}", "--out", str(out),
+                   "--scheduler", cluster.scheduler_address, "--workers", "7", "--no-progress"])
+        assert rc == 0
+        assert cluster.scheduler.status.name == "running" and len(cluster.scheduler.workers) == 1
+    rows = _rows(out / "study.csv")
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert sorted(k.rsplit("-", 1)[0] for k in seen.done) == [f"lavastruct-{r['id']}" for r in rows]
+
+
+# -- one worker per GPU ---------------------------------------------------------------------------------------
+def test_gpu_pinning_without_a_gpu():
+    """--device cuda / cuda:N: which ordinals, and each worker's CUDA_VISIBLE_DEVICES (no GPU needed)."""
+    from lavastruct.errors import LavastructError
+    from lavastruct.study import runner as R
+
+    assert R.parse_gpu_ids("cuda", 4) == [0, 1, 2, 3]
+    assert R.parse_gpu_ids("cuda:2", 4) == [2]
+    for bad, n in (("cuda:4", 4), ("cuda", 0), ("cuda:x", 2), ("cuda:-1", 2), ("gpu", 2)):
+        with pytest.raises(LavastructError, match="--device"):
+            R.parse_gpu_ids(bad, n)
+    assert R.gpu_worker_env([0, 1]) == {"gpu0": {"CUDA_VISIBLE_DEVICES": "0"}, "gpu1": {"CUDA_VISIBLE_DEVICES": "1"}}
+    # ordinals count over the driver's visible devices: with CUDA_VISIBLE_DEVICES=5,7 ordinal 1 is GPU 7
+    assert R.gpu_worker_env([1], "5,7") == {"gpu1": {"CUDA_VISIBLE_DEVICES": "7"}}
+    assert R.gpu_worker_env([0], "GPU-aa, GPU-bb") == {"gpu0": {"CUDA_VISIBLE_DEVICES": "GPU-aa"}}
+
+
+def test_gpu_cluster_workers_get_their_env():
+    """The cluster of gpu_cluster (the one --device cuda opens) on the CPU: one single-threaded worker
+    process per entry, each seeing its own CUDA_VISIBLE_DEVICES; members are given cuda:0."""
+    from dask.distributed import Client
+
+    from lavastruct.study import runner as R
+
+    with R.gpu_cluster(R.gpu_worker_env([0, 1], "3,5")) as cluster, Client(cluster) as client:
+        client.wait_for_workers(2)
+        env = client.run(lambda: os.environ.get("CUDA_VISIBLE_DEVICES"))
+        threads = client.nthreads()
+    assert sorted(env.values()) == ["3", "5"] and sorted(threads.values()) == [1, 1]

@@ -70,6 +70,7 @@ def _finest(members, scenes) -> int:
 def _check_workers(args):
     if args.workers < 1:
         raise LavastructError(f"--workers: expected an integer >= 1, got {args.workers}")
+    R.check_device(args.device)
 
 
 def cmd_study(args) -> int:
@@ -101,10 +102,7 @@ def cmd_study(args) -> int:
             scenes.append(load_scene(args.scene, list(args.set) + m.overrides))
         except SceneError as e:
             raise G.PlanError(f"--vary {' '.join(m.overrides)} (member {m.id}): {e}") from None
-        if metric == "poiseuille_l2":
-            M.poiseuille_setup(scenes[-1])
-        if metric == "hydrostatic_wall":
-            M.hydrostatic_reference(scenes[-1])
+        M.check_scene(metric, scenes[-1])
         if kind == "series" and metric[len("probe:"):] not in [pr.name for pr in scenes[-1].probe]:
             raise G.PlanError(f"--metric {metric}: the scene has no [[probe]] named {metric[len('probe:'):]!r}")
     out = _out_dir(args, scene, "study")
@@ -149,7 +147,7 @@ def cmd_study(args) -> int:
         r["pareto"] = flag
     for r in rows:
         r.setdefault("pareto", None)
-    what = M.METRICS["probe:NAME" if kind == "series" else metric][1]
+    what = M.METRICS[M.metric_entry(metric)][1]
     notes = [f"metric {metric}: {what}",
              "error: the metric itself (analytic reference)" if reference == "analytic" else
              f"error: |value - value(ref)| / |value(ref)|, reference member {ref_id} (finest dp, then tightest "
@@ -210,10 +208,10 @@ def cmd_sweep(args) -> int:
     for m in members:
         try:
             sc = load_scene(args.scene, list(args.set) + m.overrides)
-            if "poiseuille_l2" in names:
-                M.poiseuille_setup(sc)
+            for n in names:
+                M.check_scene(n, sc)
         except SceneError as e:
-            if G.key_error(str(e)) or "poiseuille_l2" in str(e):
+            if G.key_error(str(e)) or str(e).startswith("--metric"):  # the key or the metric is wrong: exit 2
                 raise G.PlanError(f"[sweep.params] (member {m.id}: {' '.join(m.overrides)}): {e}") from None
             bad[m.id] = str(e)
     out = _out_dir(args, scene, "sweep")

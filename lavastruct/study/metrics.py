@@ -18,6 +18,9 @@ METRICS = {
     "poiseuille_l2": ("analytic", "relative L2 error of the velocity profile against the start-up Poiseuille series "
                                   "(Morris et al. 1997) at the run's end time, / v_max = F L^2 / (8 nu)"),
     "front": ("value", "flow front: largest x [m] of active fluid particles in the last frame"),
+    "front:AXIS": ("value", "flow front along AXIS (x, y, z, -x, -y or -z; e.g. front:y down the crucible's incline): "
+                            "largest coordinate [m] along it of active fluid particles in the last frame (-x: "
+                            "largest -x)"),
     "wall_peak": ("value", "wall's filtered peak normal force [N] (summary.json wall.filtered_peak.normal)"),
     "tile_impulse": ("value", "largest normal impulse [N s] of a wall tile over the run (summary.json)"),
     "tile_peak": ("value", "largest filtered peak normal force [N] of a single wall tile (summary.json)"),
@@ -25,6 +28,13 @@ METRICS = {
                                      "(interval means of every tile) against rho0 g W H^2 / 2 (references.md, "
                                      "'Hydrostatics on a wall'; H the top of the fluid boxes, W the tiles' width "
                                      "across the wall normal)"),
+    "huppert_front": ("analytic", "|x_f / x_N - 1| of the flow front x_f (leading active fluid particle + dp/2, "
+                                  "from the wall x = domain.lo) at the run's end time t against Huppert's (1982, "
+                                  "eq. 2.17) similarity front x_N = 1.411 (g A^3 (t0 + t) / (3 nu))^(1/5): the "
+                                  "fluid at t = 0 is the similarity profile at t0 = (x0 / 1.411)^5 3 nu / (g A^3) "
+                                  "(x0 its front, A its area per unit width, read from the scene's fluid region; "
+                                  "the end front uses the area the particles carry, N_f dp^3 / W_y; "
+                                  "validation/huppert.py, huppert.write_scene writes such a scene)"),
     "probe:NAME": ("series", "RMS difference of probe NAME's series (/probes/NAME/value, interpolated on the "
                              "reference member's times) from the reference member's, over their common time span, "
                              "divided by the reference series' range (max - min)"),
@@ -32,16 +42,29 @@ METRICS = {
 NEEDS_REPORT = {"wall_peak", "tile_impulse", "tile_peak", "hydrostatic_wall"}
 
 
+AXES = {"x": (0, 1.0), "y": (1, 1.0), "z": (2, 1.0), "-x": (0, -1.0), "-y": (1, -1.0), "-z": (2, -1.0)}
+
+
+def metric_entry(name: str) -> str:
+    """The METRICS key of a metric name (probe:mid -> probe:NAME, front:y -> front:AXIS)."""
+    if name.startswith("probe:"):
+        return "probe:NAME"
+    return "front:AXIS" if name.startswith("front:") else name
+
+
 def metric_kind(name: str) -> str:
-    return METRICS["probe:NAME" if name.startswith("probe:") else name][0]
+    return METRICS[metric_entry(name)][0]
 
 
 def check_metric(name: str, where: str = "--metric") -> str:
     if name.startswith("probe:") and len(name) > len("probe:"):
         return name
-    if name not in METRICS or name == "probe:NAME":
+    if name.startswith("front:") and name[len("front:"):] in AXES:
+        return name
+    if name not in METRICS or name in ("probe:NAME", "front:AXIS"):
         raise SceneError(f"{where}: unknown metric {name!r}; expected one of "
-                         f"{', '.join(k for k in METRICS if k != 'probe:NAME')} or probe:<probe name>")
+                         f"{', '.join(k for k in METRICS if k not in ('probe:NAME', 'front:AXIS'))}, "
+                         f"front:<{'|'.join(AXES)}> or probe:<probe name>")
     return name
 
 
@@ -123,6 +146,28 @@ def poiseuille_setup(scene) -> tuple[float, float, float, float]:
     return zs[0], zs[1] - zs[0], float(nu), float(scene.gravity[0])
 
 
+def huppert_setup(scene) -> dict:
+    """validation.huppert.scene_reference of the scene; SceneError naming the metric if it is not a
+    Huppert current."""
+    from ..validation.huppert import scene_reference
+
+    try:
+        return scene_reference(scene)
+    except ValueError as e:
+        raise SceneError(f"--metric huppert_front: {e}") from None
+
+
+def check_scene(name: str, scene):
+    """Raise SceneError (its text starts with --metric NAME) if an analytic metric's reference cannot be
+    computed for the scene."""
+    if name == "poiseuille_l2":
+        poiseuille_setup(scene)
+    elif name == "hydrostatic_wall":
+        hydrostatic_reference(scene)
+    elif name == "huppert_front":
+        huppert_setup(scene)
+
+
 def last_frame(run_dir: Path, names=("x", "v", "active")) -> dict:
     import h5py
 
@@ -156,12 +201,18 @@ def compute(name: str, scene, run_dir: Path, summary: dict | None = None) -> flo
         z0, L, nu, F = poiseuille_setup(scene)
         fr = last_frame(run_dir)
         return poiseuille_l2(fr["x"][:, 2] - z0, fr["v"][:, 0], fr["t"], L, nu, F)
+    if name == "huppert_front":
+        from ..validation.huppert import front_errors
+
+        fr = last_frame(run_dir)
+        return abs(front_errors(fr["x"], fr.get("active"), fr["t"], scene.solver.dp, huppert_setup(scene))[0])
     if name.startswith("probe:"):
         t, v = probe_series(run_dir, name[len("probe:"):])
         return float(np.sqrt(np.mean(np.square(v)))) if len(t) else math.nan  # the series' RMS (error: vs reference)
-    if name == "front":
+    if name == "front" or name.startswith("front:"):
+        k, sign = AXES[name[len("front:"):] if ":" in name else "x"]
         fr = last_frame(run_dir)
-        x = fr["x"][:, 0]
+        x = sign * fr["x"][:, k]
         if "active" in fr:
             x = x[fr["active"].astype(bool)]
         return float(x.max()) if len(x) else math.nan
@@ -176,7 +227,7 @@ def compute(name: str, scene, run_dir: Path, summary: dict | None = None) -> flo
         vals = [abs(float(b["impulse"]["normal"])) for b in tiles.values()]
         return max(vals) if vals else math.nan
     if name == "hydrostatic_wall":
-        from ..report.loads import read_run, wall_normal
+        from ..report import read_run, wall_normal
 
         run = read_run(run_dir)
         n, _ = wall_normal(run)

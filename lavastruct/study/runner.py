@@ -86,6 +86,7 @@ def run_member(spec: dict) -> dict:
     lg = logging.getLogger("lavastruct")
     fh = logging.FileHandler(d / LOG, mode="w")
     fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    saved = lg.level, lg.propagate             # restored below: a worker may be a thread of the caller
     lg.addHandler(fh)
     lg.setLevel(logging.INFO)
     lg.propagate = False
@@ -131,6 +132,8 @@ def run_member(spec: dict) -> dict:
         if rec["status"] != "ok":
             lg.error("member %s: %s: %s", spec["id"], rec["status"], rec["reason"])
         lg.removeHandler(fh)
+        lg.setLevel(saved[0])
+        lg.propagate = saved[1]
         fh.close()
     if rec["status"] in ("blow-up", "bad-input"):
         _clear(d)                               # only the log stays (and the marker below)
@@ -139,37 +142,65 @@ def run_member(spec: dict) -> dict:
     return rec
 
 
-def gpu_ids(device: str) -> list[int]:
-    import warp as wp
+def check_device(device: str) -> str:
+    """``--device`` is cpu, cuda or cuda:N (checked before anything is written; the GPU count when the
+    cluster opens)."""
+    from ..errors import LavastructError
 
-    wp.init()
-    n = wp.get_cuda_device_count()
-    if device == "cuda":
-        ids = list(range(n))
-    else:
-        ids = [int(device.split(":", 1)[1])]
+    if device in ("cpu", "cuda") or (device.startswith("cuda:") and device[len("cuda:"):].isdigit()):
+        return device
+    raise LavastructError(f"--device: {device!r}: expected cpu, cuda or cuda:N")
+
+
+def parse_gpu_ids(device: str, n: int) -> list[int]:
+    """CUDA ordinals (as this process sees them, n devices) that ``--device`` names: all for "cuda", N for
+    "cuda:N"."""
+    from ..errors import LavastructError
+
+    check_device(device)
+    ids = list(range(n)) if device == "cuda" else [int(device[len("cuda:"):])]
     if not ids or max(ids) >= n:
-        from ..errors import LavastructError
-
         raise LavastructError(f"--device: {device!r}: {n} CUDA device(s) found")
     return ids
 
 
+def gpu_ids(device: str) -> list[int]:
+    import warp as wp
+
+    wp.init()
+    return parse_gpu_ids(device, wp.get_cuda_device_count())
+
+
+def gpu_worker_env(ids: list[int], visible: str | None = None) -> dict[str, dict[str, str]]:
+    """{worker name: environment} of one worker per GPU: CUDA_VISIBLE_DEVICES of the worker of ordinal i is
+    that one device, so the member inside sees it as cuda:0 (CUDA: ordinals renumber from 0 over the visible
+    devices). Ordinal i counts over this process's visible devices: with CUDA_VISIBLE_DEVICES set here
+    (``visible``, e.g. "2,3" or GPU UUIDs under SLURM) the worker gets its i-th entry, not physical GPU i."""
+    vis = [v.strip() for v in visible.split(",")] if visible else None
+    return {f"gpu{i}": {"CUDA_VISIBLE_DEVICES": vis[i] if vis else str(i)} for i in ids}
+
+
+def gpu_cluster(envs: dict[str, dict[str, str]]):
+    """A SpecCluster of one single-threaded Nanny worker (a process) per entry of ``envs``, with that
+    environment (set in the worker process before the member imports Warp); scheduler on 127.0.0.1."""
+    from dask.distributed import Nanny, Scheduler, SpecCluster
+
+    local = {"host": "127.0.0.1", "dashboard": False, "dashboard_address": None}
+    spec = {name: {"cls": Nanny, "options": {"nthreads": 1, "env": env, **local}} for name, env in envs.items()}
+    return SpecCluster(workers=spec, scheduler={"cls": Scheduler, "options": local}, silence_logs=logging.ERROR)
+
+
 def open_client(workers: int, scheduler: str | None, device: str):
-    """(client, member device). Existing cluster at ``scheduler``; else a LocalCluster of ``workers`` CPU
-    processes (one thread each), or with a CUDA device one worker per GPU pinned by CUDA_VISIBLE_DEVICES."""
+    """(client, member device). Existing cluster at ``scheduler`` (the device as given: its workers' own
+    pinning); else a LocalCluster of ``workers`` CPU processes (one thread each), or with a CUDA device one
+    worker per GPU pinned by CUDA_VISIBLE_DEVICES (gpu_worker_env), whose members run on cuda:0."""
     from dask.distributed import Client, LocalCluster
 
     quiet = dict(silence_logs=logging.ERROR, dashboard_address=None)
     if scheduler:
         return Client(scheduler), device
     if device.startswith("cuda"):
-        from dask.distributed import Nanny, Scheduler, SpecCluster
-
-        spec = {f"gpu{i}": {"cls": Nanny, "options": {"nthreads": 1, "env": {"CUDA_VISIBLE_DEVICES": str(i)}}}
-                for i in gpu_ids(device)}
-        cluster = SpecCluster(workers=spec, scheduler={"cls": Scheduler, "options": {"dashboard_address": None}},
-                              silence_logs=logging.ERROR)
+        cluster = gpu_cluster(gpu_worker_env(gpu_ids(device), os.environ.get("CUDA_VISIBLE_DEVICES")))
         return Client(cluster), "cuda:0"
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, **quiet)
     return Client(cluster), device

@@ -64,9 +64,16 @@ def write_parquet(rows: list[dict], columns: list[str], path: Path) -> str | Non
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
-        return "pyarrow is not installed: no Parquet table (pip install pyarrow); the CSV holds the same rows"
-    data = {c: [_fmt(r.get(c)) if isinstance(r.get(c), (list, dict)) else r.get(c) for r in rows] for c in columns}
-    pq.write_table(pa.table(data), path)
+        return ("pyarrow is not installed: no sweep.parquet (pip install pyarrow, or pip install -e '.[study]'); "
+                "the CSV holds the same rows")
+    cols = {}
+    for c in columns:
+        vals = [_fmt(r.get(c)) if isinstance(r.get(c), (list, dict)) else r.get(c) for r in rows]
+        try:
+            cols[c] = pa.array(vals)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):  # mixed types (e.g. numbers and words): as text
+            cols[c] = pa.array([None if v is None else _fmt(v) for v in vals], pa.string())
+    pq.write_table(pa.table(cols), path)
     return None
 
 
