@@ -19,7 +19,8 @@ import h5py
 import numpy as np
 import pytest
 
-from lavastruct.report import ReportError, loads as L, make_report
+import lavastruct.report as L
+from lavastruct.report import ReportError, make_report
 
 ROOT = Path(__file__).resolve().parents[1]
 RHO, G = 2700.0, 9.81

@@ -1,24 +1,7 @@
 """Run output: one HDF5 file per run plus an XDMF sidecar for ParaView, and checkpoints.
 
-Layout of ``result.h5`` (stable; documented in README.md):
-  /                      attrs: format="lavastruct-run", format_version, lavastruct_version, scene (JSON of
-                         the resolved scene), scene_source, device, dp [m], h [m], c0 [m/s], rho0 [kg/m^3],
-                         n_fluid, n_boundary, effects (JSON list), scheme
-  /boundary/x            (Nb,3) float32 [m] boundary particle positions (static walls)
-  /frames/NNNNNN         attrs: t [s], step, dt [s]
-      x (N,3) [m], v (N,3) [m/s], rho (N,) [kg/m^3], p (N,) [Pa], active (N,) int8 (fluid particles)
-      + each active effect's fields (e.g. mu (N,) [Pa s]); boundary_p (Nb,) [Pa] if output.boundary
-  /diagnostics/<name>    (K,) one row per host sync: t, step, dt, kinetic_energy [J], vmax [m/s], ...
-  /bodies/<name>         per body (scene with [[body]]): static attrs / particle arrays, and one row per host
-                         sync of each _BODY_ROWS series (last-step force and torques, interval means,
-                         every-step peak, impulse, pose, velocity, status bit mask); /bodies_wall: the tiles'
-                         summed-force peak per sync (t, force_peak, t_peak). Format 2; see README "Output layout"
-  /probes                attrs: names (JSON list, scene order)            (only for scenes with [[probe]])
-  /probes/<name>         attrs: quantity ("pressure" | "velocity" | "height"), unit ("Pa" | "m/s" | "m"),
-                         position (3,) [m] world position at t = 0, body (name or ""), interval [s]
-      t (K,) float64 [s] one row per sample (every step at t^n, or every interval);
-      value (K,) float32 [Pa | m] or (K,3) [m/s] (velocity); coverage (K,) float32 [-] kernel-weighted fluid
-      fraction (height: at the gauge foot z0); elevation (K,) float32 [m] (height only; value = elevation - z0)
+Every group, dataset and attribute name, with its unit, shape and dtype, is in ``io/layout.py`` (the
+one place, shared with the readers in ``report/``); README "Output layout" describes the same file.
 Frames are flushed as they are written, so the file stays readable if the run dies.
 """
 
@@ -33,27 +16,33 @@ import h5py
 import numpy as np
 
 from ..errors import SceneError
+from .layout import (FORMAT, FORMAT_VERSION, RESOLVED_SCENE_FILE, RESULT_FILE, XDMF_FILE, Bodies, BodiesWall,
+                     Boundary, Checkpoint, Diagnostics, Frames, Probes, Root, frame_key, probe_series)
 
-#: 2: /bodies/<name> gained the interval records (force_mean, torque_*_mean, interval, force_peak,
-#: t_peak), /bodies_wall, and status became a bit mask (lavastruct/motion.py); version-1 files stay
-#: readable by the report (last-step rows, status enum)
-FORMAT_VERSION = 2
+#: /bodies_wall series: the key of each in NewtonCoupling.sync_rows
+_WALL_ROW_KEYS = {BodiesWall.T: Bodies.T, BodiesWall.FORCE_PEAK: "wall_force_peak",
+                  BodiesWall.T_PEAK: "wall_t_peak"}
 
-#: time series of /bodies/<name>: (name, width, dtype), one row per host sync (README "Output layout")
-_BODY_ROWS = (("t", 1, "f8"), ("force", 3, "f8"), ("torque_com", 3, "f8"), ("torque_base", 3, "f8"),
-              ("p_max", 1, "f8"), ("impulse", 3, "f8"), ("pose", 7, "f8"), ("velocity", 6, "f8"),
-              ("status", 1, "i4"),
-              ("force_mean", 3, "f8"), ("torque_com_mean", 3, "f8"), ("torque_base_mean", 3, "f8"),
-              ("interval", 1, "f8"), ("force_peak", 3, "f8"), ("t_peak", 1, "f8"))
 
-#: /bodies_wall: the every-step peak of the summed force of the tiles, one row per host sync:
-#: (name in the group, key of NewtonCoupling.sync_rows, width)
-BODIES_WALL = "bodies_wall"
-_WALL_ROWS = (("t", "t", 1), ("force_peak", "wall_force_peak", 3), ("t_peak", "wall_t_peak", 1))
+def _series(group, name: str, tail: tuple, dtype: str, chunk: int):
+    """An empty growable series (0, *tail) in ``group``, appended to row by row."""
+    group.create_dataset(name, shape=(0,) + tail, maxshape=(None,) + tail, dtype=dtype, chunks=(chunk,) + tail)
+
+
+def _cut(d, rows: int):
+    """Cut a series back to its first ``rows`` rows."""
+    d.resize((rows,) + d.shape[1:])
+
+
+def _append(d, row):
+    d.resize((d.shape[0] + 1,) + d.shape[1:])
+    d[-1] = row
 
 
 class RunWriter:
-    """``resume``: the host counters of a checkpoint (Simulation.restore): reopen DIR/result.h5 and cut
+    """Writes DIR/result.h5 (layout: ``io/layout.py``) and its XDMF sidecar as the run goes.
+
+    ``resume``: the host counters of a checkpoint (Simulation.restore): reopen DIR/result.h5 and cut
     every series back to the rows that checkpoint counts (rows a killed run wrote after it are dropped)."""
 
     def __init__(self, out_dir: Path, model, scene_dict: dict, scheme: str, resume: dict | None = None):
@@ -61,7 +50,7 @@ class RunWriter:
 
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.path = self.dir / "result.h5"
+        self.path = self.dir / RESULT_FILE
         self.model = model
         self.scene_json = json.dumps(scene_dict)
         self.nb = model.n_boundary
@@ -71,28 +60,28 @@ class RunWriter:
         self.run_id = uuid.uuid4().hex
         self.f = h5py.File(self.path, "w")
         a = self.f.attrs
-        a["run_id"] = self.run_id
-        a["status"] = "running"
-        a["format"] = "lavastruct-run"
-        a["format_version"] = FORMAT_VERSION
-        a["lavastruct_version"] = __version__
-        a["scene"] = json.dumps(scene_dict)
-        a["scene_source"] = model.scene.source
-        a["device"] = model.device
-        a["dp"] = model.dp
-        a["h"] = model.h
-        a["c0"] = model.c0
-        a["rho0"] = model.rho0
-        a["n_fluid"] = model.n_fluid
-        a["n_boundary"] = model.n_boundary
-        a["effects"] = json.dumps(model.plan.names)
-        a["scheme"] = scheme
-        self.frames = self.f.create_group("frames")
-        self.diag = self.f.create_group("diagnostics")
+        a[Root.RUN_ID] = self.run_id
+        a[Root.STATUS] = Root.STATUS_RUNNING
+        a[Root.FORMAT] = FORMAT
+        a[Root.FORMAT_VERSION] = FORMAT_VERSION
+        a[Root.LAVASTRUCT_VERSION] = __version__
+        a[Root.SCENE] = json.dumps(scene_dict)
+        a[Root.SCENE_SOURCE] = model.scene.source
+        a[Root.DEVICE] = model.device
+        a[Root.DP] = model.dp
+        a[Root.H] = model.h
+        a[Root.C0] = model.c0
+        a[Root.RHO0] = model.rho0
+        a[Root.N_FLUID] = model.n_fluid
+        a[Root.N_BOUNDARY] = model.n_boundary
+        a[Root.EFFECTS] = json.dumps(model.plan.names)
+        a[Root.SCHEME] = scheme
+        self.frames = self.f.create_group(Frames.GROUP)
+        self.diag = self.f.create_group(Diagnostics.GROUP)
         self.n_frames = 0
         self._fields: dict[str, int] = {}
         self.frame_times: list[float] = []
-        (self.dir / "scene.resolved.json").write_text(json.dumps(scene_dict, indent=2))
+        (self.dir / RESOLVED_SCENE_FILE).write_text(json.dumps(scene_dict, indent=2))
         self.f.flush()
 
     def _reopen(self, r: dict):
@@ -101,90 +90,86 @@ class RunWriter:
         except OSError as e:
             raise SceneError(f"{self.path}: cannot reopen the run file to resume ({e})") from None
         f, w = self.f, r["writer"]
-        self.run_id = str(f.attrs.get("run_id", ""))
+        self.run_id = str(f.attrs.get(Root.RUN_ID, ""))
         if self.run_id != r.get("run_id"):
             f.close()
             raise SceneError(f"{self.path}: belongs to another run than checkpoint.h5 (run_id {self.run_id!r} vs "
                              f"{r.get('run_id')!r}); cannot resume")
-        self.frames = f["frames"]
-        self.diag = f["diagnostics"]
-        n = int(w["frames"])
+        self.frames = f[Frames.GROUP]
+        self.diag = f[Diagnostics.GROUP]
+        n = int(w[Frames.GROUP])
         for k in list(self.frames.keys()):
             if int(k) >= n:
                 del self.frames[k]
         self.n_frames = n
-        self.frame_times = [float(self.frames[f"{k:06d}"].attrs["t"]) for k in range(n)]
+        self.frame_times = [float(self.frames[frame_key(k)].attrs[Frames.T]) for k in range(n)]
         self._fields = {}
         if n:
-            g = self.frames["000000"]
+            g = self.frames[frame_key(0)]
             for name in g.keys():
-                if name not in ("x", "active", "boundary_p", "body_p", "body_force", "body_pose"):
+                if name not in Frames.NOT_FIELDS:
                     self._fields[name] = 3 if g[name].ndim == 2 else 1
         for name in list(self.diag.keys()):
-            if name not in w["diagnostics"]:
+            if name not in w[Diagnostics.GROUP]:
                 del self.diag[name]
             else:
-                self.diag[name].resize((int(w["diagnostics"][name]),))
-        if "bodies" in f:
-            self._body_names = json.loads(f["bodies"].attrs["names"])
+                _cut(self.diag[name], int(w[Diagnostics.GROUP][name]))
+        if Bodies.GROUP in f:
+            self._body_names = json.loads(f[Bodies.GROUP].attrs[Bodies.NAMES])
             for name in self._body_names:
-                for key, _, _ in _BODY_ROWS:
-                    d = f["bodies"][name][key]
-                    d.resize((int(w["bodies"]),) + d.shape[1:])
-            self._wall = BODIES_WALL in f
+                for s in Bodies.SERIES:
+                    _cut(f[Bodies.GROUP][name][s], int(w[Bodies.GROUP]))
+            self._wall = BodiesWall.GROUP in f
             if self._wall:
-                for name, _, _ in _WALL_ROWS:
-                    d = f[BODIES_WALL][name]
-                    d.resize((int(w["bodies"]),) + d.shape[1:])
-        if "probes" in f:
-            self._probe_names = json.loads(f["probes"].attrs["names"])
+                for s in BodiesWall.SERIES:
+                    _cut(f[BodiesWall.GROUP][s], int(w[Bodies.GROUP]))
+        if Probes.GROUP in f:
+            self._probe_names = json.loads(f[Probes.GROUP].attrs[Probes.NAMES])
             for name in self._probe_names:
-                for key, k in w["probes"][name].items():
-                    d = f["probes"][name][key]
-                    d.resize((int(k),) + d.shape[1:])
-        for key in ("error",):
-            if key in f.attrs:
-                del f.attrs[key]
-        f.attrs["status"] = "running"
-        f.attrs["resumed"] = int(f.attrs.get("resumed", 0)) + 1
+                for key, k in w[Probes.GROUP][name].items():
+                    _cut(f[Probes.GROUP][name][key], int(k))
+        if Root.ERROR in f.attrs:
+            del f.attrs[Root.ERROR]
+        f.attrs[Root.STATUS] = Root.STATUS_RUNNING
+        f.attrs[Root.RESUMED] = int(f.attrs.get(Root.RESUMED, 0)) + 1
         f.flush()
         self._write_xdmf()
 
     def lengths(self) -> dict:
         """Row counts of every series (kept in a checkpoint; RunWriter(resume=...) cuts back to them)."""
-        out = dict(frames=self.n_frames, diagnostics={k: int(d.shape[0]) for k, d in self.diag.items()},
-                   bodies=0, probes={})
-        if "bodies" in self.f and getattr(self, "_body_names", None):
-            out["bodies"] = int(self.f["bodies"][self._body_names[0]]["t"].shape[0])
-        if "probes" in self.f:
-            out["probes"] = {name: {k: int(d.shape[0]) for k, d in self.f["probes"][name].items()}
-                             for name in self._probe_names}
+        out = {Frames.GROUP: self.n_frames, Diagnostics.GROUP: {k: int(d.shape[0]) for k, d in self.diag.items()},
+               Bodies.GROUP: 0, Probes.GROUP: {}}
+        if Bodies.GROUP in self.f and getattr(self, "_body_names", None):
+            out[Bodies.GROUP] = int(self.f[Bodies.GROUP][self._body_names[0]][Bodies.T].shape[0])
+        if Probes.GROUP in self.f:
+            out[Probes.GROUP] = {name: {k: int(d.shape[0]) for k, d in self.f[Probes.GROUP][name].items()}
+                                 for name in self._probe_names}
         return out
 
     def write_static(self, state):
         x = state.x.numpy()
-        self.f.create_dataset("boundary/x", data=x[self.model.n_fluid:].astype(np.float32))
+        self.f.create_dataset(f"{Boundary.GROUP}/{Boundary.X}", data=x[self.model.n_fluid:].astype(Boundary.X.dtype))
         self.f.flush()
 
     def write_frame(self, state, t: float, step: int, dt: float, with_boundary: bool = False,
                     extra: dict | None = None) -> int:
         nf = self.model.n_fluid
-        g = self.frames.create_group(f"{self.n_frames:06d}")
-        g.attrs["t"] = t
-        g.attrs["step"] = step
-        g.attrs["dt"] = dt
+        g = self.frames.create_group(frame_key(self.n_frames))
+        g.attrs[Frames.T] = t
+        g.attrs[Frames.STEP] = step
+        g.attrs[Frames.DT] = dt
         for name, arr in state.fields().items():
-            if name in ("a", "drho"):
+            if name in Frames.NOT_STORED:
                 continue
             data = arr.numpy()[:nf]
-            if name == "active":
-                data = data.astype(np.int8)
+            if name == Frames.ACTIVE:
+                data = data.astype(Frames.ACTIVE.dtype)
             g.create_dataset(name, data=data, compression="gzip", compression_opts=1)
-            if name not in ("x", "active"):
+            if name not in Frames.NOT_FIELDS:
                 self._fields[name] = 3 if data.ndim == 2 else 1
         if with_boundary:
-            g.create_dataset("boundary_p", data=state.p.numpy()[nf:])
-        for name, data in (extra or {}).items():  # e.g. body_p, body_force, body_pose of the body coupling
+            g.create_dataset(Frames.BOUNDARY_P, data=state.p.numpy()[nf:])
+        for name, data in (extra or {}).items():  # Frames.BODY_P, BODY_FORCE, BODY_POSE of the body coupling
             g.create_dataset(name, data=data)
         self.frame_times.append(t)
         self.n_frames += 1
@@ -195,90 +180,81 @@ class RunWriter:
     def append_diagnostics(self, row: dict):
         for k, v in row.items():
             if k not in self.diag:
-                self.diag.create_dataset(k, shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
-            d = self.diag[k]
-            d.resize((d.shape[0] + 1,))
-            d[-1] = float(v)
+                _series(self.diag, k, (), Diagnostics.DTYPE, 256)
+            _append(self.diag[k], float(v))
 
     def write_bodies(self, coupling):
         """Static part of /bodies (README "Rigid bodies"); rows are appended by append_bodies."""
-        g = self.f.create_group("bodies")
-        g.attrs["names"] = json.dumps([b.name for b in coupling.bodies])
-        g.attrs["n_body_particles"] = coupling.nbb
-        g.attrs["substeps"] = coupling.substeps
-        g.attrs["relaxation"] = coupling.relax
+        B = Bodies
+        g = self.f.create_group(B.GROUP)
+        g.attrs[B.NAMES] = json.dumps([b.name for b in coupling.bodies])
+        g.attrs[B.N_BODY_PARTICLES] = coupling.nbb
+        g.attrs[B.SUBSTEPS] = coupling.substeps
+        g.attrs[B.RELAXATION] = coupling.relax
         for b in coupling.bodies:
             h = g.create_group(b.name)
-            h.attrs["kind"] = b.kind
-            h.attrs["mode"] = b.mode
-            h.attrs["mass"] = float(b.mass)
-            h.attrs["com0"] = np.asarray(b.com0, float)
-            h.attrs["half_extents"] = np.asarray(b.half_extents, float)
-            h.attrs["bounds"] = np.asarray(b.bounds, float)
-            h.attrs["base_point"] = np.asarray(b.base_point, float)
-            h.attrs["base_axis"] = np.asarray(b.base_axis, float)
-            h.attrs["first_particle"] = int(b.first)
-            h.attrs["n_particles"] = int(b.n)
-            h.attrs["break_force"] = float(b.cfg.break_force)
-            h.create_dataset("particle_index", data=np.arange(b.first, b.first + b.n, dtype=np.int32))
-            h.create_dataset("x_local", data=b.x_local.astype(np.float32))
-            h.create_dataset("normal_local", data=b.normal_local.astype(np.float32))
-            h.create_dataset("depth", data=b.depth.astype(np.float32))
-            for name, width, dtype in _BODY_ROWS:
-                shape, maxshape = ((0,), (None,)) if width == 1 else ((0, width), (None, width))
-                h.create_dataset(name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=(256,) + shape[1:])
+            h.attrs[B.KIND] = b.kind
+            h.attrs[B.MODE] = b.mode
+            h.attrs[B.MASS] = float(b.mass)
+            h.attrs[B.COM0] = np.asarray(b.com0, float)
+            h.attrs[B.HALF_EXTENTS] = np.asarray(b.half_extents, float)
+            h.attrs[B.BOUNDS] = np.asarray(b.bounds, float)
+            h.attrs[B.BASE_POINT] = np.asarray(b.base_point, float)
+            h.attrs[B.BASE_AXIS] = np.asarray(b.base_axis, float)
+            h.attrs[B.FIRST_PARTICLE] = int(b.first)
+            h.attrs[B.N_PARTICLES] = int(b.n)
+            h.attrs[B.BREAK_FORCE] = float(b.cfg.break_force)
+            h.create_dataset(B.PARTICLE_INDEX, data=np.arange(b.first, b.first + b.n, dtype=B.PARTICLE_INDEX.dtype))
+            h.create_dataset(B.X_LOCAL, data=b.x_local.astype(B.X_LOCAL.dtype))
+            h.create_dataset(B.NORMAL_LOCAL, data=b.normal_local.astype(B.NORMAL_LOCAL.dtype))
+            h.create_dataset(B.DEPTH, data=b.depth.astype(B.DEPTH.dtype))
+            for s in B.SERIES:
+                _series(h, s, s.tail, s.dtype, 256)
         self._body_names = [b.name for b in coupling.bodies]
-        tiles = [b.name for b in coupling.bodies if b.kind == "tile"]
+        tiles = [b.name for b in coupling.bodies if b.kind == B.KIND_TILE]
         self._wall = bool(tiles)
         if tiles:
-            w = self.f.create_group(BODIES_WALL)
-            w.attrs["tiles"] = json.dumps(tiles)
-            for name, _, width in _WALL_ROWS:
-                shape, maxshape = ((0,), (None,)) if width == 1 else ((0, width), (None, width))
-                w.create_dataset(name, shape=shape, maxshape=maxshape, dtype="f8", chunks=(256,) + shape[1:])
+            w = self.f.create_group(BodiesWall.GROUP)
+            w.attrs[BodiesWall.TILES] = json.dumps(tiles)
+            for s in BodiesWall.SERIES:
+                _series(w, s, s.tail, s.dtype, 256)
         self.f.flush()
 
     def append_bodies(self, rows: dict):
         """One row per body (arrays with the body as first axis) for every /bodies/<name> series."""
         for k, name in enumerate(self._body_names):
-            h = self.f["bodies"][name]
-            for key, width, _ in _BODY_ROWS:
-                d = h[key]
-                d.resize((d.shape[0] + 1,) + d.shape[1:])
-                d[-1] = rows[key][k]
+            h = self.f[Bodies.GROUP][name]
+            for s in Bodies.SERIES:
+                _append(h[s], rows[s][k])
         if getattr(self, "_wall", False):
-            w = self.f[BODIES_WALL]
-            for name, key, _ in _WALL_ROWS:
-                d = w[name]
-                d.resize((d.shape[0] + 1,) + d.shape[1:])
-                d[-1] = rows[key][0] if key == "t" else rows[key]
+            w = self.f[BodiesWall.GROUP]
+            for s in BodiesWall.SERIES:
+                key = _WALL_ROW_KEYS[s]
+                _append(w[s], rows[key][0] if key == Bodies.T else rows[key])
 
     def write_probes(self, sampler):
         """Static part of /probes (README "Probes"); rows are appended by append_probes at every sync."""
         from ..sph.probes import UNITS
 
-        g = self.f.create_group("probes")
-        g.attrs["names"] = json.dumps(sampler.names)
+        P = Probes
+        g = self.f.create_group(P.GROUP)
+        g.attrs[P.NAMES] = json.dumps(sampler.names)
         for pr in sampler.probes:
             h = g.create_group(pr.name)
-            h.attrs["quantity"] = pr.quantity
-            h.attrs["unit"] = UNITS[pr.quantity]
-            h.attrs["position"] = np.asarray(pr.position, float)
-            h.attrs["body"] = pr.body
-            h.attrs["interval"] = float(pr.interval)
-            series = [("t", 1, "f8"), ("value", 3 if pr.quantity == "velocity" else 1, "f4"), ("coverage", 1, "f4")]
-            if pr.quantity == "height":
-                series.append(("elevation", 1, "f4"))
-            for name, width, dtype in series:
-                shape, maxshape = ((0,), (None,)) if width == 1 else ((0, width), (None, width))
-                h.create_dataset(name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=(1024,) + shape[1:])
+            h.attrs[P.QUANTITY] = pr.quantity
+            h.attrs[P.UNIT] = UNITS[pr.quantity]
+            h.attrs[P.POSITION] = np.asarray(pr.position, float)
+            h.attrs[P.BODY] = pr.body
+            h.attrs[P.INTERVAL] = float(pr.interval)
+            for s, tail in probe_series(pr.quantity):
+                _series(h, s, tail, s.dtype, 1024)
         self._probe_names = list(sampler.names)
         self.f.flush()
 
     def append_probes(self, rows: list[dict]):
         """The samples since the last sync, one dict per probe in scene order (ProbeSampler.read)."""
         for name, row in zip(self._probe_names, rows):
-            h = self.f["probes"][name]
+            h = self.f[Probes.GROUP][name]
             for key, data in row.items():
                 if not len(data):
                     continue
@@ -296,7 +272,7 @@ class RunWriter:
         name = self.path.name
         items = []
         for k, t in enumerate(self.frame_times):
-            grp = f"/frames/{k:06d}"
+            grp = f"/{Frames.GROUP}/{frame_key(k)}"
             attrs = []
             for field, ncomp in self._fields.items():
                 kind, dims = ("Vector", f"{nf} 3") if ncomp == 3 else ("Scalar", f"{nf}")
@@ -307,12 +283,12 @@ class RunWriter:
                 f'<Grid Name="frame{k}" GridType="Uniform"><Time Value="{t:.9g}"/>'
                 f'<Topology TopologyType="Polyvertex" NumberOfElements="{nf}"/>'
                 f'<Geometry GeometryType="XYZ"><DataItem Dimensions="{nf} 3" NumberType="Float" Precision="4" '
-                f'Format="HDF">{name}:{grp}/x</DataItem></Geometry>' + "".join(attrs) + "</Grid>")
+                f'Format="HDF">{name}:{grp}/{Frames.X}</DataItem></Geometry>' + "".join(attrs) + "</Grid>")
         text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain><Grid Name="fluid" GridType="Collection" '
                 'CollectionType="Temporal">' + "\n".join(items) + "</Grid></Domain></Xdmf>\n")
-        tmp = self.dir / "result.xdmf.tmp"
+        tmp = self.dir / (XDMF_FILE + ".tmp")
         tmp.write_text(text)
-        os.replace(tmp, self.dir / "result.xdmf")
+        os.replace(tmp, self.dir / XDMF_FILE)
 
     def close(self):
         if self.f:
@@ -323,33 +299,34 @@ class RunWriter:
 
 def write_checkpoint(path: Path, state, t: float, step: int, dt: float, bodies: dict | None = None,
                      arrays: dict | None = None, run: dict | None = None, scene: str | None = None):
-    """The full state, written atomically: to a temporary file, fsync'ed, renamed over ``path``
-    (and the directory fsync'ed), so a crash or a kill while writing leaves the previous checkpoint.
-    Root: x, v, rho, p, mu, active and the effects' fields (state.extra); /more: ``arrays`` (the
-    rest of what a step depends on, Simulation._checkpoint); /bodies: the rigid-body state of the
+    """The full state (``io/layout.py`` Checkpoint), written atomically: to a temporary file, fsync'ed,
+    renamed over ``path`` (and the directory fsync'ed), so a crash or a kill while writing leaves the
+    previous checkpoint. Root: Checkpoint.STATE and the effects' fields (state.extra); /more: ``arrays``
+    (the rest of what a step depends on, Simulation._checkpoint); /bodies: the rigid-body state of the
     coupling (``NewtonCoupling.checkpoint_arrays``). Attrs: t [s], step, dt [s], run (JSON of the
     host counters of the run loop and of result.h5), scene (JSON of the resolved scene)."""
+    C = Checkpoint
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
-        f.attrs["format"] = "lavastruct-checkpoint"
-        f.attrs["t"] = t
-        f.attrs["step"] = step
-        f.attrs["dt"] = dt
+        f.attrs[C.A_FORMAT] = C.FORMAT
+        f.attrs[C.T] = t
+        f.attrs[C.STEP] = step
+        f.attrs[C.DT] = dt
         if run is not None:
-            f.attrs["run"] = json.dumps(run)
+            f.attrs[C.RUN] = json.dumps(run)
         if scene is not None:
-            f.attrs["scene"] = scene
-        for name in ("x", "v", "rho", "p", "mu", "active"):
+            f.attrs[C.SCENE] = scene
+        for name in C.STATE:
             f.create_dataset(name, data=getattr(state, name).numpy())
         for name, arr in state.extra.items():
             f.create_dataset(name, data=arr.numpy())
         if arrays:
-            g = f.create_group("more")
+            g = f.create_group(C.MORE)
             for name, arr in arrays.items():
                 g.create_dataset(name, data=arr)
         if bodies:
-            g = f.create_group("bodies")
+            g = f.create_group(C.BODIES)
             for name, arr in bodies.items():
                 g.create_dataset(name, data=arr)
     fsync_replace(tmp, path)
@@ -377,12 +354,13 @@ def fsync_replace(tmp: Path, path: Path):
 def read_checkpoint(path) -> dict:
     """A checkpoint as dict(t, step, dt, run (dict or None), scene (JSON text or None), arrays (every
     state array by name: root and /more), bodies (dict))."""
+    C = Checkpoint
     with h5py.File(path, "r") as f:
         a = f.attrs
         arrays = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
-        if "more" in f:
-            arrays.update({k: v[()] for k, v in f["more"].items()})
-        bodies = {k: v[()] for k, v in f["bodies"].items()} if "bodies" in f else {}
-        return dict(t=float(a["t"]), step=int(a["step"]), dt=float(a["dt"]),
-                    run=json.loads(a["run"]) if "run" in a else None,
-                    scene=str(a["scene"]) if "scene" in a else None, arrays=arrays, bodies=bodies)
+        if C.MORE in f:
+            arrays.update({k: v[()] for k, v in f[C.MORE].items()})
+        bodies = {k: v[()] for k, v in f[C.BODIES].items()} if C.BODIES in f else {}
+        return dict(t=float(a[C.T]), step=int(a[C.STEP]), dt=float(a[C.DT]),
+                    run=json.loads(a[C.RUN]) if C.RUN in a else None,
+                    scene=str(a[C.SCENE]) if C.SCENE in a else None, arrays=arrays, bodies=bodies)

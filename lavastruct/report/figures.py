@@ -15,7 +15,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from matplotlib.ticker import MaxNLocator
 
-from . import loads as L
+from ..motion import quat_matrix
+from .loads import DEFAULT_FILTER_MS, UP, WallSeries, box_filter
+from .read import Body, FlowFrame, Run
 
 DPI = 110
 MOVED_MARK = {"slid": "S", "lifted": "L", "toppled": "T", "released": "R"}
@@ -47,13 +49,13 @@ def _hull(p: np.ndarray) -> np.ndarray:
     return np.array(lo[:-1] + up[:-1])
 
 
-def body_outline(b: L.Body, k: int | None, e1: np.ndarray, e2: np.ndarray) -> np.ndarray | None:
+def body_outline(b: Body, k: int | None, e1: np.ndarray, e2: np.ndarray) -> np.ndarray | None:
     """The body's box at output index k (None: first pose) projected on the plane (e1, e2)."""
     if b.half_extents is None:
         return None
     if b.pose is not None and len(b.pose):
         kk = 0 if k is None else min(k, len(b.pose) - 1)
-        R, c = L.quat_to_matrix(b.pose[kk, 3:7]), b.pose[kk, :3]
+        R, c = quat_matrix(b.pose[kk, 3:7]), b.pose[kk, :3]
     else:
         R, c = np.eye(3), b.com0
     corners = np.array(list(itertools.product((-1, 1), repeat=3))) * b.half_extents
@@ -79,7 +81,7 @@ def _fmt_pressure(v: float) -> str:
     return f"{v:.3g} Pa"
 
 
-def forces_figure(run: L.Run, n: np.ndarray, ws: L.WallSeries | None, path, W: float | None = None):
+def forces_figure(run: Run, n: np.ndarray, ws: WallSeries | None, path, W: float | None = None):
     """Normal force against time for every body (interval means where stored, else the last step of
     each sync), and the wall's resultant with its box-filtered normal force of width W [s]."""
     fig = Figure(figsize=(8, 6.5 if ws is not None else 4), layout="constrained")
@@ -105,8 +107,8 @@ def forces_figure(run: L.Run, n: np.ndarray, ws: L.WallSeries | None, path, W: f
         ax2 = axs[1]
         ax2.plot(ws.t, ws.normal, color="C3", lw=1.5, label="wall resultant, normal F·n")
         ax2.plot(ws.t, np.linalg.norm(ws.force, axis=1), color="k", lw=1.0, ls="--", label="|F| resultant")
-        W = W if W is not None else L.DEFAULT_FILTER_MS * 1e-3
-        tf, FW = L.box_filter(ws.t, ws.impulse, W) if ws.impulse is not None else ([], [])
+        W = W if W is not None else DEFAULT_FILTER_MS * 1e-3
+        tf, FW = box_filter(ws.t, ws.impulse, W) if ws.impulse is not None else ([], [])
         if len(tf):
             ax2.plot(tf, FW @ n, color="C0", lw=1.5, label=f"filtered normal (box {W * 1e3:.3g} ms)")
         ax2.axhline(0, color="0.6", lw=0.6)
@@ -116,13 +118,13 @@ def forces_figure(run: L.Run, n: np.ndarray, ws: L.WallSeries | None, path, W: f
     _save(fig, path)
 
 
-def wall_front_figure(run: L.Run, n: np.ndarray, summary: dict, path, color_by: str = "force",
+def wall_front_figure(run: Run, n: np.ndarray, summary: dict, path, color_by: str = "force",
                       pressure_map: dict | None = None):
     """The wall seen from the fluid side: each tile colored by its peak and its mean normal force
     (or pressure: normal force / frontal area); moved tiles outlined red and marked S/T/R."""
     tiles = [b for b in run.bodies if b.is_tile] or run.bodies
-    right = np.cross(n, L.UP)
-    shapes = [(b, body_outline(b, None, right, L.UP)) for b in tiles]
+    right = np.cross(n, UP)
+    shapes = [(b, body_outline(b, None, right, UP)) for b in tiles]
     shapes = [(b, s) for b, s in shapes if s is not None and len(s) >= 3]
     panels = [("peak", "peak normal force"), ("mean", "mean normal force")]
     use_p = color_by == "pressure"
@@ -192,7 +194,7 @@ def _front_axes(ax, shapes):
     ax.set_ylabel("z [m]")
 
 
-def flow_figure(run: L.Run, n: np.ndarray, frames: list[L.FlowFrame], path):
+def flow_figure(run: Run, n: np.ndarray, frames: list[FlowFrame], path):
     """Side view (along n against z) of the fluid at the chosen times, bodies drawn at their pose."""
     q = frames[0].quantity
     allv = np.concatenate([fr.value for fr in frames]) if frames else np.zeros(1)
@@ -205,7 +207,7 @@ def flow_figure(run: L.Run, n: np.ndarray, frames: list[L.FlowFrame], path):
         outs = []
         for b in run.bodies:
             kk = int(np.argmin(np.abs(b.t - fr.t))) if len(b.t) else None
-            o = body_outline(b, kk, n, L.UP)
+            o = body_outline(b, kk, n, UP)
             if o is not None and len(o) >= 3:
                 outs.append((b, o))
         outlines.append(outs)

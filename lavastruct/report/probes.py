@@ -17,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-PROBES = "probes"
-NAMES = "names"
+from ..io.layout import FORMAT, Bodies, Probes, Root
+from .read import is_hdf5
+from .tables import write_text
+
 CSV_COLUMNS = ("t", "probe", "quantity", "value", "vx", "vy", "vz", "coverage")
 CSV_UNITS = ("s", "", "", "Pa | m | m/s", "m/s", "m/s", "m/s", "")
 
@@ -29,16 +31,15 @@ def _open(run_file: Path):
     import h5py
 
     try:
-        with open(run_file, "rb") as fh:
-            if fh.read(8) != b"\x89HDF\r\n\x1a\n":
-                return None
+        if not is_hdf5(run_file):
+            return None
         f = h5py.File(run_file, "r")
     except OSError:
         return None
-    fmt = f.attrs.get("format")
+    fmt = f.attrs.get(Root.FORMAT)
     if isinstance(fmt, bytes):
         fmt = fmt.decode()
-    if fmt != "lavastruct-run":
+    if fmt != FORMAT:
         f.close()
         return None
     return f
@@ -50,10 +51,10 @@ def has_bodies(run_file: Path) -> bool:
     if f is None:
         return True  # let the load report's reader report what is wrong with the file
     with f:
-        if "bodies" not in f:
+        if Bodies.GROUP not in f:
             return False
-        names = f["bodies"].attrs.get("names")
-        return bool(json.loads(names)) if isinstance(names, str) else len(f["bodies"]) > 0
+        names = f[Bodies.GROUP].attrs.get(Bodies.NAMES)
+        return bool(json.loads(names)) if isinstance(names, str) else len(f[Bodies.GROUP]) > 0
 
 
 def read_probes(run_file: Path) -> list[dict] | None:
@@ -63,18 +64,19 @@ def read_probes(run_file: Path) -> list[dict] | None:
     if f is None:
         return None
     with f:
-        if PROBES not in f:
+        if Probes.GROUP not in f:
             return None
-        g = f[PROBES]
-        names = g.attrs.get(NAMES)
+        g = f[Probes.GROUP]
+        names = g.attrs.get(Probes.NAMES)
         names = json.loads(names) if isinstance(names, str) else sorted(g.keys())
         out = []
         for name in names:
             h = g[name]
-            q = h.attrs["quantity"]
+            q = h.attrs[Probes.QUANTITY]
             q = q.decode() if isinstance(q, bytes) else str(q)
-            out.append(dict(name=str(name), quantity=q, t=h["t"][()].astype(np.float64),
-                            value=h["value"][()].astype(np.float64), coverage=h["coverage"][()].astype(np.float64)))
+            out.append(dict(name=str(name), quantity=q, t=h[Probes.T][()].astype(np.float64),
+                            value=h[Probes.VALUE][()].astype(np.float64),
+                            coverage=h[Probes.COVERAGE][()].astype(np.float64)))
     return out
 
 
@@ -83,7 +85,7 @@ def write_csv(probes: list[dict], path: Path) -> int:
     ts, ids, rows = [], [], []
     for i, pr in enumerate(probes):
         t, val, cov = pr["t"], pr["value"], pr["coverage"]
-        if pr["quantity"] == "velocity":
+        if pr["quantity"] == Probes.VECTOR_QUANTITY:
             vals = np.column_stack([np.linalg.norm(val, axis=1), val, cov]) if len(t) else np.zeros((0, 5))
         else:
             vals = np.column_stack([val, np.full((len(t), 3), np.nan), cov]) if len(t) else np.zeros((0, 5))
@@ -101,13 +103,10 @@ def write_csv(probes: list[dict], path: Path) -> int:
     for k, i in enumerate(ids[order].tolist()):
         pr = probes[i]
         cells = ["%.10g" % v for v in vv[k]]
-        if pr["quantity"] != "velocity":
+        if pr["quantity"] != Probes.VECTOR_QUANTITY:
             cells[1:4] = ["", "", ""]  # vx, vy, vz only for velocity probes
         w.writerow(["%.10g" % tt[k], pr["name"], pr["quantity"], *cells])
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(buf.getvalue())
-    tmp.replace(path)
+    write_text(path, buf.getvalue())
     return len(tt)
 
 
