@@ -42,8 +42,8 @@ def test_hydrostatic_load_on_fixed_tiles():
     but it is known low: within 2h of the floor corner part of the wall load is carried by
     the pairs of the corner fluid with the static floor particles (a kernel-support effect of
     order p(0) 0.2 dp W: measured -5.3% (tile particles take the dummy pressure; -4.7% when
-    they had the dynamic-boundary one) at dp = H/12, against the middle tile's -0.6%), so it is held to 3% plus that estimate,
-    0.2 dp H / ((d2^2 - d1^2) / 2) = 6%, and reported."""
+    they had the dynamic-boundary one) at dp = H/12, against the middle tile's -0.6%), so it is held to 3%
+    plus that estimate, 0.2 dp H / ((d2^2 - d1^2) / 2) = 6%, and reported."""
     dp, H, thick, tile_h, width = 0.0125, 0.15, 0.05, 0.05, 0.1
     wy = 6 * dp
     sc = column_in_tank(dp, width + thick, H, 0.2, nu=0.05, fluid_width=width, solver={"t_end": 0.25, "c0": 8.0})
@@ -70,8 +70,9 @@ def _floating_scene(ratio, draft0, nu, t_end, vz0=0.0, **coupling):
     c0 = 6 m/s (10 x the largest body/fluid speed; hydrostatic density change g D / c0^2 = 2.7%)."""
     dp, D, H, W = 0.01, 0.10, 0.08, 0.24
     sc = column_in_tank(dp, W, D, 0.16, nu=nu, solver={"t_end": t_end, "c0": 6.0})
-    sc["body"] = [{"name": "block", "type": "box", "size": [0.08, 6 * dp, H], "position": [W / 2, 3 * dp, D - draft0 + H / 2],
-                   "density": RHO * ratio, "mode": "free", "velocity": [0.0, 0.0, vz0]}]
+    sc["body"] = [{"name": "block", "type": "box", "size": [0.08, 6 * dp, H],
+                   "position": [W / 2, 3 * dp, D - draft0 + H / 2], "density": RHO * ratio, "mode": "free",
+                   "velocity": [0.0, 0.0, vz0]}]
     sc["coupling"] = merge({"static_shapes": False, "substeps": 1}, coupling)
     return sc, dict(dp=dp, D=D, H=H, W=W, wb=0.08, wy=6 * dp)
 
@@ -159,8 +160,8 @@ def test_momentum_bookkeeping(scheme):
           "solver": {"dp": dp, "t_end": 0.05, "c0": 1.0, "scheme": scheme},
           "material": {"density": RHO, "viscosity": {"law": "constant", "nu": 0.002}},
           "fluid": [{"type": "box", "lo": [0.0, 0.0, 0.0], "hi": [L, 6 * dp, L], "hydrostatic": False}],
-          "body": [{"name": "block", "type": "box", "size": [4 * dp, 6 * dp, 4 * dp], "position": [L / 2, 3 * dp, L / 2],
-                    "density": RHO, "mode": "free", "velocity": [0.05, 0.0, 0.0]}],
+          "body": [{"name": "block", "type": "box", "size": [4 * dp, 6 * dp, 4 * dp],
+                    "position": [L / 2, 3 * dp, L / 2], "density": RHO, "mode": "free", "velocity": [0.05, 0.0, 0.0]}],
           "coupling": {"static_shapes": False}}
     sim = Simulation(scene_from_dict(sc), DEVICE)
     m, st, cp = sim.model, sim.state, sim.coupling
@@ -193,9 +194,10 @@ def test_momentum_bookkeeping(scheme):
     dtt = wp.zeros(4, dtype=float, device=m.device)
 
     def fluid_force(active):
-        wp.launch(F.fluid_rates, dim=m.n, device=m.device,
-                  inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, active, st.mu, m.v_wall, 1,
-                          m.dynamic_boundary, m.body_start, 0, solver.wet], outputs=[a, drho, dtt])
+        rates = F.make_fluid_rates(True, int(m.params.diffusion), False, bool(m.dynamic_boundary))
+        wp.launch(rates, dim=m.n, device=m.device,
+                  inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, active, st.mu, m.v_wall,
+                          m.body_start, solver.wet], outputs=[a, drho, dtt])
         return (mass[:, None] * a.numpy()[:nf].astype(np.float64)).sum(0)
 
     act = st.active.numpy()
@@ -279,8 +281,8 @@ def _periodic_block_scene(**extra):
           "solver": {"dp": dp, "t_end": 0.012, "c0": 1.0},
           "material": {"density": RHO, "viscosity": {"law": "constant", "nu": 0.002}},
           "fluid": [{"type": "box", "lo": [0.0, 0.0, 0.0], "hi": [L, 6 * dp, L], "hydrostatic": False}],
-          "body": [{"name": "block", "type": "box", "size": [4 * dp, 6 * dp, 4 * dp], "position": [L / 2, 3 * dp, L / 2],
-                    "density": RHO, "mode": "free", "velocity": [0.05, 0.0, 0.0]}],
+          "body": [{"name": "block", "type": "box", "size": [4 * dp, 6 * dp, 4 * dp],
+                    "position": [L / 2, 3 * dp, L / 2], "density": RHO, "mode": "free", "velocity": [0.05, 0.0, 0.0]}],
           "coupling": {"static_shapes": False},
           "output": {"interval": 0.004}}
     return merge(sc, extra)

@@ -13,8 +13,8 @@ from __future__ import annotations
 import warp as wp
 
 from ..motion import BIT as _BIT
-from ..sph.kernels import FLUID, SphParams, image_shift, morris_coefficient, pair_viscosity, pressure_pair_force, \
-    wendland_f
+from ..sph.kernels import FLUID, SphParams, morris_coefficient, pair_viscosity, pressure_pair_force, wendland_f
+from ..sph.neighbours import interaction_pair, minimum_image, periodic_image, wrap_periodic
 
 # motion bits of /bodies/<name>/status: the one table is lavastruct/motion.py
 SLID = wp.constant(_BIT["slid"])
@@ -60,14 +60,7 @@ def body_place(P: SphParams, pose: wp.array(dtype=wp.transform), body_qd: wp.arr
     q = wp.transform_get_rotation(X)
     c = wp.transform_point(X, body_com[k])
     r = wp.quat_rotate(q, x_rel[b])
-    xi = c + r
-    for d in range(3):
-        if P.periodic[d] != 0:
-            length = P.hi[d] - P.lo[d]
-            if xi[d] < P.lo[d]:
-                xi[d] = xi[d] + length
-            elif xi[d] >= P.hi[d]:
-                xi[d] = xi[d] - length
+    xi = wrap_periodic(c + r, P)
     qd = body_qd[k]
     vel = wp.vec3(qd[0], qd[1], qd[2]) + wp.cross(wp.vec3(qd[3], qd[4], qd[5]), r)
     i = start + b
@@ -96,20 +89,17 @@ def body_loads(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.
     rhoi = rho[i]
     vi = v[i]
     acc = wp.vec3(0.0, 0.0, 0.0)
-    sup2 = P.support * P.support
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if kind[j] != FLUID or active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
+            rij, r2, inside = interaction_pair(xq, x[j], P.support)
+            if not inside:
                 continue
             f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
             mj = mass[j]
@@ -142,20 +132,17 @@ def body_viscous_implicit(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.ve
     if implicit_walls != 0:
         vi = known[i] - sb[i]
     acc = wp.vec3(0.0, 0.0, 0.0)
-    sup2 = P.support * P.support
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if kind[j] != FLUID or active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
+            rij, r2, inside = interaction_pair(xq, x[j], P.support)
+            if not inside:
                 continue
             f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
             kjb = morris_coefficient(pair_viscosity(mu[j], mu[j], P), mi, rho[j], rhoi, f, r2, P.eta2)
@@ -176,14 +163,9 @@ def body_reduce(force: wp.array(dtype=wp.vec3), x: wp.array(dtype=wp.vec3), p: w
     c = wp.transform_point(pose[k], body_com[k])
     fb = force[b]
     xb = x[start + b]
-    r = xb - c
     # periodic axes: use the minimum image of the arm (particles are wrapped, the COM is not)
-    rb = xb - base_point[k]
-    for d in range(3):
-        if P.periodic[d] != 0:
-            length = P.hi[d] - P.lo[d]
-            r[d] = r[d] - length * wp.round(r[d] / length)
-            rb[d] = rb[d] - length * wp.round(rb[d] / length)
+    r = minimum_image(xb - c, P)
+    rb = minimum_image(xb - base_point[k], P)
     wp.atomic_add(F, k, fb)
     wp.atomic_add(T_com, k, wp.cross(r, fb))
     wp.atomic_add(T_base, k, wp.cross(rb, fb))

@@ -39,7 +39,8 @@ import math
 import numpy as np
 import warp as wp
 
-from ..sph.kernels import FLUID, SphParams, image_shift, wendland_f, wendland_w
+from ..sph.kernels import FLUID, SphParams, wendland_f, wendland_w
+from ..sph.neighbours import interaction_pair, pair_within, periodic_image
 from .heat_cleary_monaghan1999 import particle_volume
 
 SIGMA_SB = 5.670374419e-8  # W/(m^2 K^4), CODATA 2018
@@ -89,19 +90,17 @@ def solid_ahead(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind:
     (a scan region in the spirit of Marrone et al. 2010, J. Comput. Phys. 229:3652, restricted
     to solid neighbours so that the fluid second layer of a curved surface stays flagged)."""
     centre = xi + offset * n
-    h2 = radius * radius
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        sh = wp.vec3(s4[0], s4[1], s4[2])
-        q = wp.hash_grid_query(grid, xi + sh, P.support)
+        q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if active[j] == 0 or kind[j] == FLUID:
                 continue
-            d = centre + sh - x[j]
-            if wp.dot(d, d) < h2:
+            d, d2, inside = pair_within(centre + sh, x[j], radius)
+            if inside:
                 return 1
     return 0
 
@@ -125,20 +124,17 @@ def heat_surface_cooling(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     Vi = mass[i] / rho[i]
     c = Vi * wendland_w(0.0, P.h, P.alpha_d)
     grad = wp.vec3(0.0, 0.0, 0.0)
-    sup2 = P.support * P.support
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
+            rij, r2, inside = interaction_pair(xq, x[j], P.support)
+            if not inside:
                 continue
             r = wp.sqrt(r2)
             Vj = particle_volume(j, mass, rho, kind, vol_solid)

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..sph.kernels import FLUID, SphParams, image_shift, wendland_f, wendland_w
+from ..sph.kernels import FLUID, SphParams, mirror_height, mirror_ratio, wendland_f, wendland_w
+from ..sph.neighbours import interaction_pair, neighbour_pair, periodic_image
 
 MODE_FLUID = wp.constant(0)
 MODE_FIXED = wp.constant(1)
@@ -66,20 +67,17 @@ def heat_conduction_cleary_monaghan1999(grid: wp.uint64, P: SphParams, x: wp.arr
     if mi == MODE_FLUID:
         rhoc = rho[i] * cp_fluid
     acc = float(0.0)
-    sup2 = P.support * P.support
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
+            rij, r2, inside = interaction_pair(xq, x[j], P.support)
+            if not inside:
                 continue
             f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
             Vj = particle_volume(j, mass, rho, kind, vol_solid)
@@ -114,29 +112,23 @@ def heat_wall_temperature(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.ve
     stw = float(0.0)
     sdw = float(0.0)
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if kind[j] != FLUID or active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r = wp.length(rij)
-            if r >= P.support:
+            rij, r2, inside = neighbour_pair(xq, x[j], P.support)
+            if not inside:
                 continue
-            w = wendland_w(r, P.h, P.alpha_d)
+            w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
             sw += w
             stw += T[j] * w
-            sdw += w * (wp.dot(nrm, -rij) - nd[3])
+            sdw += w * mirror_height(nrm, nd[3], rij)
     Tw = T_fixed[i]
     if sw > 0.0:
-        dm = sdw / sw
-        ratio = float(1.0)
-        if dm > 0.0:
-            ratio = wp.min(nd[3] / dm, 4.0)
-        T[i] = Tw - ratio * (stw / sw - Tw)
+        T[i] = Tw - mirror_ratio(nd[3], sw, sdw) * (stw / sw - Tw)
     else:
         T[i] = Tw

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..sph.kernels import FLUID, SphParams, image_shift, wendland_f
+from ..sph.kernels import FLUID, SphParams, wendland_f
+from ..sph.neighbours import interaction_pair, periodic_image
 from .yield_stress_dragoni1989 import dragoni1989_yield_stress
 
 TAU_CONSTANT = wp.constant(0)  # tau_y the kernel argument
@@ -53,20 +54,17 @@ def rheology_strain_rate(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     xi = x[i]
     vi = v[i]
     L = wp.mat33(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    sup2 = P.support * P.support
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
+            rij, r2, inside = interaction_pair(xq, x[j], P.support)
+            if not inside:
                 continue
             f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
             L += (mass[j] / rho[j]) * wp.outer(v[j] - vi, f * rij)

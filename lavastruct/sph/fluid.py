@@ -15,11 +15,14 @@ Arrays (N = fluid + boundary particles, fluid first):
 
 from __future__ import annotations
 
+import functools
+
 import warp as wp
 
-from .kernels import (BOUNDARY, DIFFUSION_FOURTAKAS, DIFFUSION_NONE, FLUID, SphParams, image_shift,
-                      morris_coefficient, pair_viscosity, sound_speed, tait_density, tait_pressure, wendland_f,
-                      wendland_w)
+from .kernels import (BOUNDARY, DIFFUSION_FOURTAKAS, DIFFUSION_NONE, FLUID, SphParams, mirror_height,
+                      mirror_ratio, morris_coefficient, pair_viscosity, sound_speed, tait_density, tait_pressure,
+                      wendland_f, wendland_w)
+from .neighbours import interaction_pair, neighbour_pair, pair_within, periodic_image, wrap_periodic
 
 BIG = wp.constant(1.0e30)
 
@@ -29,94 +32,101 @@ NOSLIP_ADAMI = wp.constant(1)
 NOSLIP_MORRIS = wp.constant(2)
 
 
-@wp.kernel
-def boundary_state(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
-                   rho: wp.array(dtype=float), p: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
-                   active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
-                   wall_nd: wp.array(dtype=wp.vec4), dummy_pressure: int, noslip: int, body_start: int,
-                   wet: wp.array(dtype=wp.int32)):
-    """What the fluid sees at boundary particle i, from its fluid neighbours f (Shepard weights W_if).
+@functools.cache
+def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
+    """The boundary pass specialised for one scene: dummy-particle pressure on static walls
+    (dummy_pressure), the no-slip rule (NOSLIP_*) and whether rigid-body particles exist (bodies: rows
+    from body_start take the dummy pressure whatever the wall model). An absent term is absent from
+    the compiled kernel (wp.static); one module per specialisation, kernel key "boundary_state"."""
+    pressure = bool(dummy_pressure or bodies)
 
-    Pressure (dummy particles, Adami, Hu & Adams 2012, eqs. 27-28, wall acceleration a_w = 0):
-      p_i = (sum_f p_f W + g . sum_f rho_f r_if W) / sum_f W, rho_i from the inverse Tait law.
-      Particles of rigid bodies (rows from body_start) always take this pressure: a dynamic
-      boundary particle's density is integrated along its path, so on a moving body it keeps the
-      pressure of where it has been (a box of density ratio 0.5 released at draft 0.2 H stood
-      still at 0.377 H instead of settling to 0.5 H, tests/test_coupling.py set-up). The
-      body-acceleration term -a_w . sum_f rho_f r_if W of eq. 27 is left out: used with the
-      previous step's a_w it feeds the body's acceleration back into its own load with gain
-      ~ rho_f h / (rho_s L) (L the body thickness), unstable for light bodies (rho_s / rho_f <
-      h / L, 0.16 for the 8 dp box of tests/test_coupling.py).
-    Velocity for the viscous term (no-slip):
-      adami2012 (eq. 23):  v_i = 2 v_wall - v~,   v~ = sum_f v_f W / sum_f W;
-      morris1997 (sec. 3, mirror through the surface): v_i = v_wall - (d_i / d~) (v~ - v_wall),
-        d_i the depth of i below the surface, d~ = sum_f W d_f / sum_f W the mean distance of
-        those fluid particles above it (d_f = n_i . (x_f - x_i) - d_i), ratio capped at 4.
-    Writes only boundary entries and reads only fluid ones, so it runs in place. A dry particle
-    (wet[i] = 0, mark_wet: no fluid within the support) takes the no-neighbour values directly."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
-    if kind[i] != BOUNDARY:
-        return
-    if wet[i] == 0:
-        if dummy_pressure != 0 or i >= body_start:
-            p[i] = 0.0
-            rho[i] = P.rho0
-        v[i] = v_wall[i]
-        return
-    xi = x[i]
-    nd = wall_nd[i]
-    nrm = wp.vec3(nd[0], nd[1], nd[2])
-    sw = float(0.0)
-    spw = float(0.0)
-    sdw = float(0.0)
-    srw = wp.vec3(0.0, 0.0, 0.0)
-    svw = wp.vec3(0.0, 0.0, 0.0)
-    for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
-            continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] != FLUID or active[j] == 0:
+    @wp.kernel(module="unique", name="boundary_state")
+    def boundary_state(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                       rho: wp.array(dtype=float), p: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                       active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
+                       wall_nd: wp.array(dtype=wp.vec4), body_start: int, wet: wp.array(dtype=wp.int32)):
+        """What the fluid sees at boundary particle i, from its fluid neighbours f (Shepard weights W_if).
+
+        Pressure (dummy particles, Adami, Hu & Adams 2012, eqs. 27-28, wall acceleration a_w = 0):
+          p_i = (sum_f p_f W + g . sum_f rho_f r_if W) / sum_f W, rho_i from the inverse Tait law.
+          Particles of rigid bodies (rows from body_start) always take this pressure: a dynamic
+          boundary particle's density is integrated along its path, so on a moving body it keeps the
+          pressure of where it has been (a box of density ratio 0.5 released at draft 0.2 H stood
+          still at 0.377 H instead of settling to 0.5 H, tests/test_coupling.py set-up). The
+          body-acceleration term -a_w . sum_f rho_f r_if W of eq. 27 is left out: used with the
+          previous step's a_w it feeds the body's acceleration back into its own load with gain
+          ~ rho_f h / (rho_s L) (L the body thickness), unstable for light bodies (rho_s / rho_f <
+          h / L, 0.16 for the 8 dp box of tests/test_coupling.py).
+        Velocity for the viscous term (no-slip):
+          adami2012 (eq. 23):  v_i = 2 v_wall - v~,   v~ = sum_f v_f W / sum_f W;
+          morris1997 (sec. 3, mirror through the surface): v_i = v_wall - (d_i / d~) (v~ - v_wall),
+            d_i the depth of i below the surface, d~ = sum_f W d_f / sum_f W the mean distance of
+            those fluid particles above it (d_f = n_i . (x_f - x_i) - d_i), ratio capped at 4
+            (kernels.mirror_height, kernels.mirror_ratio).
+        Writes only boundary entries and reads only fluid ones, so it runs in place. A dry particle
+        (wet[i] = 0, mark_wet: no fluid within the support) takes the no-neighbour values directly."""
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        if kind[i] != BOUNDARY:
+            return
+        dummy = wp.static(bool(dummy_pressure))
+        if wp.static(bool(bodies and not dummy_pressure)):
+            dummy = i >= body_start
+        if wet[i] == 0:
+            if dummy:
+                p[i] = 0.0
+                rho[i] = P.rho0
+            v[i] = v_wall[i]
+            return
+        xi = x[i]
+        nd = wall_nd[i]
+        nrm = wp.vec3(nd[0], nd[1], nd[2])
+        sw = float(0.0)
+        spw = float(0.0)
+        sdw = float(0.0)
+        srw = wp.vec3(0.0, 0.0, 0.0)
+        svw = wp.vec3(0.0, 0.0, 0.0)
+        for k in range(P.n_images):
+            xq, sh, needed = periodic_image(k, xi, P)
+            if not needed:
                 continue
-            rij = xq - x[j]
-            r = wp.length(rij)
-            if r >= P.support:
-                continue
-            w = wendland_w(r, P.h, P.alpha_d)
-            sw += w
-            spw += p[j] * w
-            srw += rho[j] * w * rij
-            svw += v[j] * w
-            sdw += w * (wp.dot(nrm, -rij) - nd[3])
-    vw = v_wall[i]
-    dummy = dummy_pressure
-    if i >= body_start:
-        dummy = 1
-    if sw > 0.0:
-        if dummy != 0:
-            pw = (spw + wp.dot(P.gravity, srw)) / sw
-            p[i] = pw
-            rho[i] = tait_density(pw, P)
-        vt = svw / sw
-        if noslip == NOSLIP_ADAMI:
-            v[i] = 2.0 * vw - vt
-        elif noslip == NOSLIP_MORRIS:
-            dm = sdw / sw
-            ratio = float(1.0)
-            if dm > 0.0:
-                ratio = wp.min(nd[3] / dm, 4.0)
-            v[i] = vw - ratio * (vt - vw)
+            q = wp.hash_grid_query(grid, xq, P.support)
+            j = int(0)
+            while wp.hash_grid_query_next(q, j):
+                if kind[j] != FLUID or active[j] == 0:
+                    continue
+                rij, r2, inside = neighbour_pair(xq, x[j], P.support)
+                if not inside:
+                    continue
+                w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
+                sw += w
+                if wp.static(pressure):
+                    spw += p[j] * w
+                    srw += rho[j] * w * rij
+                if wp.static(noslip != NOSLIP_NONE):
+                    svw += v[j] * w
+                if wp.static(noslip == NOSLIP_MORRIS):
+                    sdw += w * mirror_height(nrm, nd[3], rij)
+        vw = v_wall[i]
+        if sw > 0.0:
+            if dummy:
+                pw = (spw + wp.dot(P.gravity, srw)) / sw
+                p[i] = pw
+                rho[i] = tait_density(pw, P)
+            vt = svw / sw
+            if wp.static(noslip == NOSLIP_ADAMI):
+                v[i] = 2.0 * vw - vt
+            elif wp.static(noslip == NOSLIP_MORRIS):
+                v[i] = vw - mirror_ratio(nd[3], sw, sdw) * (vt - vw)
+            else:
+                v[i] = vw
         else:
+            if dummy:
+                p[i] = 0.0
+                rho[i] = P.rho0
             v[i] = vw
-    else:
-        if dummy != 0:
-            p[i] = 0.0
-            rho[i] = P.rho0
-        v[i] = vw
+
+    return boundary_state
 
 
 @wp.kernel
@@ -132,109 +142,124 @@ def mark_wet(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp
     if kind[i] != FLUID or active[i] == 0:
         return
     xi = x[i]
-    r2max = reach * reach
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, reach)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if kind[j] == FLUID:
                 continue
-            rij = xq - x[j]
-            if wp.dot(rij, rij) < r2max:
+            rij, r2, inside = pair_within(xq, x[j], reach)
+            if inside:
                 wet[j] = 1
 
 
-@wp.kernel
-def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
-                rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
-                kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
-                v_wall: wp.array(dtype=wp.vec3), include_viscosity: int, dynamic_boundary: int, body_start: int,
-                want_dt: int, wet: wp.array(dtype=wp.int32), a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float),
-                dt_terms: wp.array(dtype=float)):
-    """Density rate and acceleration of every fluid particle (and the density rate of dynamic
-    boundary particles of static walls, Crespo et al. 2007; rows from body_start are rigid-body
-    particles, whose pressure boundary_state sets every stage, so they are skipped).
+@functools.cache
+def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_boundary: bool):
+    """The fused rates kernel specialised for one scene and stage: explicit Morris viscosity
+    (viscosity), density diffusion DIFFUSION_* (diffusion; P.diffusion is not read), the dt terms
+    (want_dt: stage 0 only) and the density rate of dynamic boundary particles (dynamic_boundary).
+    An absent term is absent from the compiled kernel (wp.static); one module per specialisation,
+    kernel key "fluid_rates" (the name lavastruct/effects.py declares)."""
 
-    drho_i = rho_i sum_j m_j/rho_j (v_i - v_j) . grad W_ij                    (continuity)
-           + 2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) (x_j - x_i) . grad W_ij / r^2 m_j/rho_j
-             (fluid pairs only; Molteni & Colagrossi 2009 eq. 9, rho^H_ji = rho0 g.(x_j - x_i)/c0^2
-              removes the hydrostatic part, Fourtakas et al. 2019 eq. 14)
-    a_i = g - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - [sum_j K_ij (v_i - v_j)]  (Morris 1997)
-    A dry boundary particle (wet[i] = 0: no fluid within the support, mark_wet) has no pair term:
-    drho = 0 without its neighbour loop."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
-    ki = kind[i]
-    if active[i] == 0 or (ki != FLUID and (dynamic_boundary == 0 or i >= body_start or wet[i] == 0)):
-        a[i] = wp.vec3(0.0, 0.0, 0.0)
-        drho[i] = 0.0
-        return
-    xi = x[i]
-    vi = v[i]
-    vci = vi
-    if ki != FLUID:
-        vci = v_wall[i]
-    rhoi = rho[i]
-    pi = p[i]
-    mui = mu[i]
-    pterm_i = pi / (rhoi * rhoi)
-    acc = wp.vec3(0.0, 0.0, 0.0)
-    dr = float(0.0)
-    sup2 = P.support * P.support
-    for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
-            continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            kj = kind[j]
-            if active[j] == 0 or (ki != FLUID and kj != FLUID):
+    @wp.kernel(module="unique", name="fluid_rates")
+    def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                    rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
+                    kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
+                    v_wall: wp.array(dtype=wp.vec3), body_start: int, wet: wp.array(dtype=wp.int32),
+                    a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), dt_terms: wp.array(dtype=float)):
+        """Density rate and acceleration of every fluid particle (and the density rate of dynamic
+        boundary particles of static walls, Crespo et al. 2007; rows from body_start are rigid-body
+        particles, whose pressure boundary_state sets every stage, so they are skipped).
+
+        drho_i = rho_i sum_j m_j/rho_j (v_i - v_j) . grad W_ij                    (continuity)
+               + 2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) (x_j - x_i) . grad W_ij / r^2 m_j/rho_j
+                 (fluid pairs only; Molteni & Colagrossi 2009 eq. 9, rho^H_ji = rho0 g.(x_j - x_i)/c0^2
+                  removes the hydrostatic part, Fourtakas et al. 2019 eq. 14)
+        a_i = g - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - [sum_j K_ij (v_i - v_j)]  (Morris 1997)
+        A dry boundary particle (wet[i] = 0: no fluid within the support, mark_wet) has no pair term:
+        drho = 0 without its neighbour loop."""
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        ki = kind[i]
+        skip = active[i] == 0
+        if ki != FLUID:
+            if wp.static(bool(dynamic_boundary)):
+                skip = skip or i >= body_start or wet[i] == 0
+            else:
+                skip = True
+        if skip:
+            a[i] = wp.vec3(0.0, 0.0, 0.0)
+            drho[i] = 0.0
+            return
+        xi = x[i]
+        vi = v[i]
+        vci = vi
+        if wp.static(bool(dynamic_boundary)):
+            if ki != FLUID:
+                vci = v_wall[i]
+        rhoi = rho[i]
+        pi = p[i]
+        mui = mu[i]
+        pterm_i = pi / (rhoi * rhoi)
+        acc = wp.vec3(0.0, 0.0, 0.0)
+        dr = float(0.0)
+        for k in range(P.n_images):
+            xq, sh, needed = periodic_image(k, xi, P)
+            if not needed:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
-                continue
-            r = wp.sqrt(r2)
-            f = wendland_f(r, P.h, P.alpha_f)
-            grad = f * rij
-            mj = mass[j]
-            rhoj = rho[j]
-            vcj = v[j]
-            if kj != FLUID:
-                vcj = v_wall[j]
-            dr += rhoi * mj / rhoj * wp.dot(vci - vcj, grad)
-            if ki == FLUID:
-                if kj == FLUID and P.diffusion != DIFFUSION_NONE:
-                    d = rhoj - rhoi
-                    if P.diffusion == DIFFUSION_FOURTAKAS:
-                        d -= P.rho0 * wp.dot(P.g_hydro, -rij) / (P.c0 * P.c0)
-                    dr += 2.0 * P.delta * P.h * P.c0 * d * (-f) * mj / rhoj
-                acc -= mj * (pterm_i + p[j] / (rhoj * rhoj)) * grad
-                if include_viscosity != 0:
-                    muj = mui
-                    if kj == FLUID:
-                        muj = mu[j]
-                    kij = morris_coefficient(pair_viscosity(mui, muj, P), mj, rhoi, rhoj, f, r2, P.eta2)
-                    acc -= kij * (vi - v[j])
-    drho[i] = dr
-    if ki == FLUID:
-        acc += P.gravity
-        a[i] = acc
-        if want_dt != 0:
-            amag = wp.length(acc)
-            if amag > 0.0:
-                wp.atomic_min(dt_terms, 0, P.h / amag)
-            wp.atomic_min(dt_terms, 1, P.h / sound_speed(rhoi, P))
-            if mui > 0.0:
-                wp.atomic_min(dt_terms, 2, rhoi * P.h * P.h / mui)
-    else:
-        a[i] = wp.vec3(0.0, 0.0, 0.0)
+            q = wp.hash_grid_query(grid, xq, P.support)
+            j = int(0)
+            while wp.hash_grid_query_next(q, j):
+                kj = kind[j]
+                if active[j] == 0:
+                    continue
+                if wp.static(bool(dynamic_boundary)):
+                    if ki != FLUID and kj != FLUID:
+                        continue
+                rij, r2, inside = interaction_pair(xq, x[j], P.support)
+                if not inside:
+                    continue
+                r = wp.sqrt(r2)
+                f = wendland_f(r, P.h, P.alpha_f)
+                grad = f * rij
+                mj = mass[j]
+                rhoj = rho[j]
+                vcj = v[j]
+                if kj != FLUID:
+                    vcj = v_wall[j]
+                dr += rhoi * mj / rhoj * wp.dot(vci - vcj, grad)
+                if ki == FLUID:
+                    if wp.static(diffusion != DIFFUSION_NONE):
+                        if kj == FLUID:
+                            d = rhoj - rhoi
+                            if wp.static(diffusion == DIFFUSION_FOURTAKAS):
+                                d -= P.rho0 * wp.dot(P.g_hydro, -rij) / (P.c0 * P.c0)
+                            dr += 2.0 * P.delta * P.h * P.c0 * d * (-f) * mj / rhoj
+                    acc -= mj * (pterm_i + p[j] / (rhoj * rhoj)) * grad
+                    if wp.static(bool(viscosity)):
+                        muj = mui
+                        if kj == FLUID:
+                            muj = mu[j]
+                        kij = morris_coefficient(pair_viscosity(mui, muj, P), mj, rhoi, rhoj, f, r2, P.eta2)
+                        acc -= kij * (vi - v[j])
+        drho[i] = dr
+        if ki == FLUID:
+            acc += P.gravity
+            a[i] = acc
+            if wp.static(bool(want_dt)):
+                amag = wp.length(acc)
+                if amag > 0.0:
+                    wp.atomic_min(dt_terms, 0, P.h / amag)
+                wp.atomic_min(dt_terms, 1, P.h / sound_speed(rhoi, P))
+                if mui > 0.0:
+                    wp.atomic_min(dt_terms, 2, rhoi * P.h * P.h / mui)
+        else:
+            a[i] = wp.vec3(0.0, 0.0, 0.0)
+
+    return fluid_rates
 
 
 @wp.func
@@ -334,15 +359,9 @@ def wrap_and_check(P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=w
         wp.atomic_add(health, 1, 1)
     out = int(0)
     for d in range(3):
-        length = P.hi[d] - P.lo[d]
-        if P.periodic[d] != 0:
-            if xi[d] < P.lo[d]:
-                xi[d] = xi[d] + length
-            elif xi[d] >= P.hi[d]:
-                xi[d] = xi[d] - length
-        elif xi[d] < P.lo[d] or xi[d] > P.hi[d]:
+        if P.periodic[d] == 0 and (xi[d] < P.lo[d] or xi[d] > P.hi[d]):
             out = 1
-    x[i] = xi
+    x[i] = wrap_periodic(xi, P)
     if out != 0:
         active[i] = 0
         v[i] = wp.vec3(0.0, 0.0, 0.0)

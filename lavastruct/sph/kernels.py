@@ -1,8 +1,9 @@
 """SPH building blocks as Warp functions: the Wendland C2 kernel, the Tait equation of state,
-the Morris viscous pair coefficient, and periodic images for the neighbour search.
+the Morris viscous pair coefficient, and the mirror rule of no-slip / Dirichlet walls.
 
 Every pair term lives here once and is reused by the explicit force pass, the implicit
-viscous operator and every effect that loops over neighbours.
+viscous operator and every effect that loops over neighbours; the neighbour loop itself
+(periodic images, support test) is ``sph/neighbours.py``.
 """
 
 from __future__ import annotations
@@ -27,13 +28,14 @@ class SphParams:
     """Constants of one model, passed to every SPH kernel.
 
     h [m] smoothing length; support [m] = 2h; alpha_d [1/m^3] Wendland C2 normalisation
-    21/(16 pi h^3); alpha_f [1/m^3] the same for the
-    kernel gradient, times the lattice renormalisation (see ``lattice_gradient_factor``); eta2 [m^2] = 0.01 h^2 regularisation of the Morris term; rho0 [kg/m^3];
+    21/(16 pi h^3); alpha_f [1/m^3] the same for the kernel gradient, times the lattice renormalisation
+    (see ``lattice_gradient_factor``); eta2 [m^2] = 0.01 h^2 regularisation of the Morris term; rho0 [kg/m^3];
     B [Pa] Tait stiffness c0^2 rho0/gamma; gamma [-]; c0 [m/s]; delta [-] density diffusion;
     diffusion [-] DIFFUSION_*; visc_avg [-] AVG_*;
-    visc_scale [-] lattice renormalisation of the Morris operator (see ``morris_lattice_factor``); gravity [m/s^2]; g_hydro [m/s^2] its part along non-periodic axes (sets the
+    visc_scale [-] lattice renormalisation of the Morris operator (see ``morris_lattice_factor``);
+    gravity [m/s^2]; g_hydro [m/s^2] its part along non-periodic axes (sets the
     hydrostatic density of Fourtakas' diffusion); lo, hi [m] domain box;
-    periodic [-] 1 per periodic axis; n_images [-] 1 or 27; n_fluid [-] count of fluid
+    periodic [-] 1 per periodic axis; n_images [-] 1 or 27 (neighbours.image_shift); n_fluid [-] count of fluid
     particles (indices 0..n_fluid-1).
     """
 
@@ -175,24 +177,21 @@ def pressure_pair_force(m_i: float, m_j: float, p_i: float, rho_i: float, p_j: f
 
 
 @wp.func
-def image_shift(k: int, x: wp.vec3, P: SphParams):
-    """Translation of periodic image k (of P.n_images) of point x; w = 0 if the image is not needed.
+def mirror_height(nrm: wp.vec3, depth: float, rij: wp.vec3):
+    """d_f = n_i . (x_f - x_i) - d_i [m]: height above the wall surface of fluid particle f seen from wall
+    particle i (r_ij = x_i - x_f, n_i the outward unit normal, d_i = depth the depth of i below the surface);
+    Morris, Fox & Zhu (1997, sec. 3)."""
+    return wp.dot(nrm, -rij) - depth
 
-    Image k decodes to offsets (k % 3 - 1, k / 3 % 3 - 1, k / 9 - 1) in units of the domain
-    length; an image is needed only along periodic axes and only if it lands within one
-    kernel support of the domain.
-    """
-    if P.n_images == 1:
-        return wp.vec4(0.0, 0.0, 0.0, 1.0)
-    o = wp.vec3i(k % 3 - 1, (k / 3) % 3 - 1, k / 9 - 1)
-    s = wp.vec3(0.0, 0.0, 0.0)
-    for d in range(3):
-        if o[d] != 0:
-            if P.periodic[d] == 0:
-                return wp.vec4(0.0, 0.0, 0.0, 0.0)
-            length = P.hi[d] - P.lo[d]
-            s[d] = float(o[d]) * length
-            y = x[d] + s[d]
-            if y < P.lo[d] - P.support or y > P.hi[d] + P.support:
-                return wp.vec4(0.0, 0.0, 0.0, 0.0)
-    return wp.vec4(s[0], s[1], s[2], 1.0)
+
+@wp.func
+def mirror_ratio(depth: float, sw: float, sdw: float):
+    """r_i = d_i / d~ capped at 4, d~ = sdw / sw = sum_f W d_f / sum_f W the mean height of the fluid
+    neighbours above the surface (Morris, Fox & Zhu 1997, sec. 3: the velocity or temperature mirrored
+    through the surface is v_w - r_i (v~ - v_w)); 1 without fluid (sw = 0) or with d~ <= 0."""
+    ratio = float(1.0)
+    if sw > 0.0:
+        dm = sdw / sw
+        if dm > 0.0:
+            ratio = wp.min(depth / dm, 4.0)
+    return ratio

@@ -43,8 +43,9 @@ import logging
 import numpy as np
 import warp as wp
 
-from ..solve.integrators import EXTENSIONS, Extension
-from .kernels import FLUID, SphParams, image_shift, wendland_w
+from ..solve.integrators import Extension
+from .kernels import FLUID, SphParams, wendland_w
+from .neighbours import neighbour_pair, periodic_image, wrap_periodic
 
 log = logging.getLogger("lavastruct")
 
@@ -71,19 +72,18 @@ def shepard_sums(grid: wp.uint64, P: SphParams, xp: wp.vec3, x: wp.array(dtype=w
     sp = float(0.0)
     sv = wp.vec3(0.0, 0.0, 0.0)
     for k in range(P.n_images):
-        s4 = image_shift(k, xp, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xp, P)
+        if not needed:
             continue
-        xq = xp + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if kind[j] != FLUID or active[j] == 0:
                 continue
-            r = wp.length(xq - x[j])
-            if r >= P.support:
+            rij, r2, inside = neighbour_pair(xq, x[j], P.support)
+            if not inside:
                 continue
-            vw = mass[j] / rho[j] * wendland_w(r, P.h, P.alpha_d)
+            vw = mass[j] / rho[j] * wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
             sw += vw
             sp += p[j] * vw
             sv += v[j] * vw
@@ -102,14 +102,7 @@ def probe_place(P: SphParams, t: wp.array(dtype=wp.float64), body: wp.array(dtyp
     xp = pos_local[i]
     b = body[i]
     if b >= 0:
-        xp = wp.transform_point(body_q[b], xp)
-        for d in range(3):
-            if P.periodic[d] != 0:
-                length = P.hi[d] - P.lo[d]
-                if xp[d] < P.lo[d]:
-                    xp[d] = xp[d] + length
-                elif xp[d] >= P.hi[d]:
-                    xp[d] = xp[d] - length
+        xp = wrap_periodic(wp.transform_point(body_q[b], xp), P)
     xw[i] = xp
     iv = interval[i]
     d_ = int(1)
@@ -157,18 +150,18 @@ def probe_height_levels(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3
     """Height gauge i, level l (one thread each): coverage at z_l = z0 + l dz (dz = dp/4) up to the domain
     top; the highest level with coverage >= 0.5 wins (atomic max). Level 0 stores its coverage (the
     wetness of the gauge's foot) in the ring."""
-    i, l = wp.tid()
+    i, lev = wp.tid()
     if quantity[i] != Q_HEIGHT or due[i] == 0:
         return
     x0 = xw[i]
-    z = x0[2] + float(l) * dz
-    if l > 0 and z > P.hi[2]:
+    z = x0[2] + float(lev) * dz
+    if lev > 0 and z > P.hi[2]:
         return
     s = shepard_sums(grid, P, wp.vec3(x0[0], x0[1], z), x, v, rho, p, mass, kind, active)
-    if l == 0:
+    if lev == 0:
         ring_coverage[i, count[i] % rows] = s[0]
     if s[0] >= SURFACE_COVERAGE:
-        wp.atomic_max(level, i, l)
+        wp.atomic_max(level, i, lev)
 
 
 @wp.kernel
@@ -307,8 +300,6 @@ class ProbeSampler(Extension):
         self.count.zero_()
         return out
 
-
-EXTENSIONS["probes"] = ProbeSampler
 
 __all__ = ["ProbeSampler", "shepard_sums", "probe_place", "probe_point", "probe_height_levels", "probe_finish",
            "UNITS", "QUANTITIES"]

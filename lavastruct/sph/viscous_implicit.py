@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import warp as wp
 
-from .kernels import FLUID, SphParams, image_shift, morris_coefficient, pair_viscosity, wendland_f, wendland_w
+from .kernels import FLUID, SphParams, mirror_height, mirror_ratio, morris_coefficient, pair_viscosity, wendland_f, \
+    wendland_w
+from .neighbours import interaction_pair, neighbour_pair, periodic_image
 
 N_SLOTS = 64
 Q_PAP = wp.constant(0)
@@ -71,20 +73,17 @@ def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), 
     diag = float(0.0)
     wd = float(0.0)
     wr = wp.vec3(0.0, 0.0, 0.0)
-    sup2 = P.support * P.support
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
+            rij, r2, inside = interaction_pair(xq, x[j], P.support)
+            if not inside:
                 continue
             f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
             muj = mui
@@ -142,7 +141,8 @@ def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     """Implicit no-slip walls: wall particle b's velocity is v_b = known_b - s_b(u) with
     s_b = sum_f w_bf u_f over fluid neighbours, w_bf = r_b W_bf / sum W, known_b = (1 + r_b) v_wall;
     r_b = 1 (Adami et al. 2012, eq. 23) or d_b / d~ capped at 4 (Morris et al. 1997, mirror),
-    the same weights as ``fluid.boundary_state``. Makes the operator non-symmetric (BiCGSTAB)."""
+    the same weights and ratio (kernels.mirror_ratio) as ``fluid.boundary_state``. Makes the operator
+    non-symmetric (BiCGSTAB)."""
     tid = wp.tid()
     b = wp.hash_grid_point_id(grid, tid)
     if kind[b] == FLUID:
@@ -155,22 +155,20 @@ def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     sdw = float(0.0)
     n = int(0)
     for k in range(P.n_images):
-        s4 = image_shift(k, xb, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xb, P)
+        if not needed:
             continue
-        xq = xb + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if kind[j] != FLUID or active[j] == 0:
                 continue
-            rbj = xq - x[j]
-            r = wp.length(rbj)
-            if r >= P.support:
+            rbj, r2, inside = neighbour_pair(xq, x[j], P.support)
+            if not inside:
                 continue
-            w = wendland_w(r, P.h, P.alpha_d)
+            w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
             sw += w
-            sdw += w * (wp.dot(nrm, -rbj) - nd[3])
+            sdw += w * mirror_height(nrm, nd[3], rbj)
             if n < k_b:
                 bcols[b * k_b + n] = j
                 bvals[b * k_b + n] = w
@@ -180,8 +178,8 @@ def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     n = wp.min(n, k_b)
     bcount[b] = n
     ratio = float(1.0)
-    if noslip == 2 and sw > 0.0 and sdw > 0.0:
-        ratio = wp.min(nd[3] / (sdw / sw), 4.0)
+    if noslip == 2:
+        ratio = mirror_ratio(nd[3], sw, sdw)
     if sw > 0.0:
         for e in range(n):
             bvals[b * k_b + e] = bvals[b * k_b + e] * ratio / sw
@@ -249,20 +247,17 @@ def apply_matrix_free(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3),
     mui = mu[i]
     ui = u[i]
     s = ui * (1.0 + wall_diag[i])
-    sup2 = P.support * P.support
     for k in range(P.n_images):
-        s4 = image_shift(k, xi, P)
-        if s4[3] == 0.0:
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
             continue
-        xq = xi + wp.vec3(s4[0], s4[1], s4[2])
         q = wp.hash_grid_query(grid, xq, P.support)
         j = int(0)
         while wp.hash_grid_query_next(q, j):
             if kind[j] != FLUID or active[j] == 0:
                 continue
-            rij = xq - x[j]
-            r2 = wp.dot(rij, rij)
-            if r2 >= sup2 or r2 == 0.0:
+            rij, r2, inside = interaction_pair(xq, x[j], P.support)
+            if not inside:
                 continue
             f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
             c = tdt * morris_coefficient(pair_viscosity(mui, mu[j], P), mass[j], rhoi, rho[j], f, r2, P.eta2)
