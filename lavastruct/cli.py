@@ -56,11 +56,7 @@ def cmd_validate(args) -> int:
     s = scene.solver
     from .solve.integrators import ExplicitSolver, make_extensions
     solver = ExplicitSolver(model, state, make_extensions(model, state))  # lava effects set mu and the thermal dt
-    solver._begin()
-    solver._rates(state.x, state.v, state.rho, state.p, 1, 1)
-    solver._choose_dt(1)
-    dt_expl = solver.predicted_dt(viscous=True)
-    dt_semi = solver.predicted_dt(viscous=False)
+    dt_expl, dt_semi = solver.estimate_dt()
     info = dict(scene=str(args.scene), particles=dict(fluid=model.n_fluid, boundary=model.n_boundary, total=model.n),
                 dp=model.dp, h=model.h, c0=model.c0, scheme=s.scheme,
                 dt_estimate=dict(explicit=dt_expl, semi_implicit=dt_semi),
@@ -279,7 +275,8 @@ def main(argv=None) -> int:
     q = sub.add_parser("report", help="structural load report from a stored run (loads.csv, summary.json, PNGs)")
     q.add_argument("run", help="run directory (or its result.h5)")
     q.add_argument("--out", help="output directory (default: beside the run)")
-    q.add_argument("--times", metavar="T1,T2,...", help="output times [s] for the flow view (default: first, peak, last)")
+    q.add_argument("--times", metavar="T1,T2,...",
+                   help="output times [s] for the flow view (default: first, peak, last)")
     q.add_argument("--normal", metavar="NX,NY,NZ",
                    help="wall normal (default: from the wetted tile faces, see README 'Load report')")
     q.add_argument("--filter-ms", type=float, default=None, metavar="W",

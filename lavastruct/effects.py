@@ -9,6 +9,7 @@ coupling).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 
 @dataclass(frozen=True)
@@ -24,13 +25,20 @@ class FieldSpec:
 
 @dataclass(frozen=True)
 class Effect:
+    """A physical effect: its reference, the fields it reads and writes, the kernels it launches (a
+    tuple, or a function of the scene giving the tuple the scene's step launches: method, operator
+    and options decide), the fields it owns, and the class of its step hooks (``runtime``)."""
+
     name: str
     reference: str
-    reads: tuple[str, ...]
+    reads: tuple[str, ...] | Callable
     writes: tuple[str, ...]
-    kernels: tuple[str, ...]
+    kernels: tuple[str, ...] | Callable
     fields: tuple[FieldSpec, ...] = ()
     optional: bool = False  # may be named in effects_disable
+    #: "module:Class" of the step hooks (solve/integrators.py Extension) the effect contributes, imported
+    #: only when the effect is active (runtime_class); "" for effects that are terms of the core kernels
+    runtime: str = ""
 
 
 CORE_FIELDS = (
@@ -51,7 +59,7 @@ EFFECTS: tuple[Effect, ...] = (
     Effect("continuity", "Monaghan 1992, Annu. Rev. Astron. Astrophys. 30:543, eq. 2.5",
            ("x", "v", "rho", "mass"), ("drho",), ("fluid_rates",)),
     Effect("eos.tait", "Batchelor 1967; Monaghan 1994, J. Comput. Phys. 110:399, eq. 3.1",
-           ("rho",), ("p",), ("predictor", "corrector_explicit")),
+           ("rho",), ("p",), lambda sc: ("predictor",) + _correctors(sc)),
     Effect("pressure.symmetric", "Monaghan 1992, eq. 3.3", ("x", "rho", "p", "mass"), ("a",), ("fluid_rates",)),
     Effect("gravity", "body acceleration", (), ("a",), ("fluid_rates",)),
     Effect("density_diffusion.molteni2009", "Molteni & Colagrossi 2009, Comput. Phys. Commun. 180:861, eq. 9",
@@ -61,34 +69,43 @@ EFFECTS: tuple[Effect, ...] = (
     Effect("viscosity.morris1997", "Morris, Fox & Zhu 1997, J. Comput. Phys. 136:214, eq. 8",
            ("x", "v", "rho", "mu", "mass"), ("a",), ("fluid_rates",), optional=True),
     Effect("viscosity.implicit_zago2018", "Zago et al. 2018, J. Comput. Phys. 375:854 (semi-implicit scheme)",
-           ("x", "v", "rho", "mu", "mass"), ("v",),
-           ("assemble_viscous", "apply_assembled", "apply_matrix_free", "wall_mirror_assemble", "wall_mirror_apply",
-            "cg_*", "bicg_*"),
+           ("x", "v", "rho", "mu", "mass"), ("v",), lambda sc: _implicit_kernels(sc),
            (FieldSpec("cg_r", "vec3", "kg m/s", "(N,)", "CG residual"),
             FieldSpec("cg_z", "vec3", "m/s", "(N,)", "preconditioned residual"),
             FieldSpec("cg_p", "vec3", "m/s", "(N,)", "search direction"),
             FieldSpec("cg_Ap", "vec3", "kg m/s", "(N,)", "operator times search direction"),
             FieldSpec("cg_b", "vec3", "kg m/s", "(N,)", "right-hand side")), ),
     Effect("boundary.dynamic_crespo2007", "Crespo, Gomez-Gesteira & Dalrymple 2007, CMC 5:173",
-           ("x", "v_wall", "rho"), ("rho", "p"), ("fluid_rates", "mark_wet")),
+           ("x", "v_wall", "rho"), ("rho", "p"), lambda sc: ("fluid_rates",) + _mark_wet(sc)),
     Effect("boundary.dummy_adami2012", "Adami, Hu & Adams 2012, J. Comput. Phys. 231:7057, eqs. 22-28",
-           ("x", "v", "p", "rho", "v_wall"), ("p", "rho", "v"), ("boundary_state", "mark_wet")),
+           ("x", "v", "p", "rho", "v_wall"), ("p", "rho", "v"), lambda sc: ("boundary_state",) + _mark_wet(sc)),
     Effect("noslip.adami2012", "Adami, Hu & Adams 2012, eq. 23", ("x", "v", "v_wall"), ("v",), ("boundary_state",)),
     Effect("noslip.morris1997", "Morris, Fox & Zhu 1997, sec. 3 (mirrored wall velocity)",
            ("x", "v", "v_wall"), ("v",), ("boundary_state",)),
     Effect("periodic", "minimum-image neighbour search", ("x",), ("x",), ("wrap_and_check",)),
+    # the time integration (solve/integrators.py): one of the two schemes, or both for "auto"
+    Effect("scheme.explicit", "GPUSPH predictor-corrector, explicit (Zago et al. 2018, sec. 2; the source poster)",
+           ("x", "v", "rho", "a", "drho"), ("x", "v", "rho", "p"),
+           ("reset_dt_terms", "compute_dt", "predictor", "corrector_explicit", "wrap_and_check")),
+    Effect("scheme.semi_implicit", "GPUSPH predictor-corrector, semi-implicit viscosity, trapezoidal positions "
+           "(Zago et al. 2018, J. Comput. Phys. 375:854)", ("x", "v", "rho", "a", "drho"), ("x", "v", "rho", "p"),
+           ("reset_dt_terms", "compute_dt", "predictor", "explicit_rhs", "corrector_semi_implicit",
+            "wrap_and_check")),
     Effect("coupling.newton", "two-way rigid-body coupling, staggered (body particles as moving boundaries, "
            "Bouscasse et al. 2013, Comput. Fluids 82:78 for the force sum; Newton SolverXPBD, Macklin et al. 2016)",
            ("x", "v", "rho", "p", "mass", "mu"), ("x", "v", "v_wall"),
-           ("body_place", "body_loads", "body_viscous_implicit", "body_reduce", "body_apply", "body_status"),
-           (FieldSpec("body_force", "vec3", "N", "(Nbb,)", "fluid force on each body particle, world frame"),)),
+           lambda sc: _coupling_kernels(sc),
+           (FieldSpec("body_force", "vec3", "N", "(Nbb,)", "fluid force on each body particle, world frame"),),
+           runtime="lavastruct.coupling.newton_coupling:NewtonCoupling"),
     # lava physics (lavastruct/lava/): temperature, heat transfer, temperature- and strain-rate-dependent viscosity
     Effect("heat.temperature", "GPUSPH predictor-corrector applied to T (Zago et al. 2018)", ("dTdt",), ("T",),
            ("heat_predict", "heat_correct"),
            (FieldSpec("T", "float32", "K", "(N,)", "temperature (fluid and boundary particles)"),
             FieldSpec("T_half", "float32", "K", "(N,)", "temperature at the half step n*"),
-            FieldSpec("dTdt", "float32", "K/s", "(N,)", "temperature rate"))),
-    Effect("heat.conduction_cleary_monaghan1999", "Cleary & Monaghan 1999, J. Comput. Phys. 148:227 (harmonic-mean conductivity form)",
+            FieldSpec("dTdt", "float32", "K/s", "(N,)", "temperature rate")),
+           runtime="lavastruct.lava.extension:HeatExtension"),
+    Effect("heat.conduction_cleary_monaghan1999",
+           "Cleary & Monaghan 1999, J. Comput. Phys. 148:227 (harmonic-mean conductivity form)",
            ("x", "rho", "mass", "T"), ("dTdt",), ("heat_wall_temperature", "heat_conduction_cleary_monaghan1999")),
     Effect("heat.cooling_radiation_convection",
            "Stefan-Boltzmann radiation + Newton convection; surface area from the colour gradient (Brackbill, Kothe "
@@ -96,29 +113,49 @@ EFFECTS: tuple[Effect, ...] = (
            ("x", "rho", "mass", "T"), ("dTdt",), ("heat_surface_cooling",),
            (FieldSpec("surface_area", "float32", "m^2", "(N,)", "free-surface area of the particle (0 inside)"),)),
     Effect("rheology.vft", "Vogel 1921, Fulcher 1925, Tammann & Hesse 1926; GPUSPH lava test (Zago et al.)",
-           ("T",), ("mu",), ("rheology_vft",)),
+           ("T",), ("mu",), ("rheology_vft",), runtime="lavastruct.lava.extension:TemperatureViscosity"),
     Effect("rheology.arrhenius", "Arrhenius form, e.g. Dragoni 1989, J. Volcanol. Geotherm. Res. 37:39",
-           ("T",), ("mu",), ("rheology_arrhenius",)),
-    Effect("rheology.papanastasiou1987", "Papanastasiou 1987, J. Rheol. 31:385 (regularised Bingham / Herschel-Bulkley)",
+           ("T",), ("mu",), ("rheology_arrhenius",),
+           runtime="lavastruct.lava.extension:TemperatureViscosity"),
+    Effect("rheology.papanastasiou1987",
+           "Papanastasiou 1987, J. Rheol. 31:385 (regularised Bingham / Herschel-Bulkley)",
            ("x", "v", "rho", "mass", "mu"), ("mu",), ("rheology_strain_rate", "rheology_papanastasiou1987"),
-           (FieldSpec("strain_rate", "float32", "1/s", "(N,)", "strain-rate norm sqrt(2 D:D)"),)),
+           (FieldSpec("strain_rate", "float32", "1/s", "(N,)", "strain-rate norm sqrt(2 D:D)"),),
+           runtime="lavastruct.lava.extension:YieldViscosity"),
     Effect("rheology.yield_dragoni1989", "Dragoni 1989, Bull. Volcanol. 51:88 (yield stress b (exp(c (T_L - T)) - 1), "
            "evaluated inside rheology_papanastasiou1987: per particle from T where heat.temperature is active, "
            "else once on the host at the initial temperature)",
-           ("T",), ("mu",), ()),
+           lambda sc: ("T",) if "heat.temperature" in lava_effects(sc) else (), ("mu",), ()),
     # measurement only (lavastruct/sph/probes.py): reads the state at t^n, writes nothing the flow sees
     Effect("probes", "Shepard-normalised SPH interpolation (Shepard 1968; Monaghan 1992 eq. 2.1) at [[probe]] "
            "points, free-surface height from the kernel-sum threshold 0.5 (as DualSPHysics' MeasureTool, "
            "Crespo et al. 2015, Comput. Phys. Commun. 187:204)",
            ("x", "v", "rho", "p", "mass", "active"), (),
-           ("probe_place", "probe_point", "probe_height_levels", "probe_finish")),
+           lambda sc: _probe_kernels(sc),
+           runtime="lavastruct.sph.probes:ProbeSampler"),
 )
 
 _BY_NAME = {e.name: e for e in EFFECTS}
 
 
 def effect(name: str) -> Effect:
-    return _BY_NAME[name]
+    """The effect called ``name``; an unknown name is an error that lists the known ones."""
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise KeyError(f"unknown effect {name!r}; known effects: {', '.join(_BY_NAME)}") from None
+
+
+def runtime_class(e: Effect):
+    """The step-hook class of effect ``e`` (its ``runtime``, "module:Class"), imported now: an effect's
+    module (and what it imports, e.g. Newton) is loaded only for scenes that activate it."""
+    import importlib
+
+    module, _, cls = e.runtime.partition(":")
+    try:
+        return getattr(importlib.import_module(module), cls)
+    except (ImportError, AttributeError) as err:
+        raise RuntimeError(f"effect {e.name!r}: its runtime {e.runtime!r} cannot be loaded ({err})") from err
 
 
 @dataclass
@@ -126,6 +163,7 @@ class EffectPlan:
     """The effects a scene activates, and the fields they add to the core ones."""
 
     effects: list[Effect] = field(default_factory=list)
+    scene: object = None
 
     @property
     def names(self) -> list[str]:
@@ -141,11 +179,21 @@ class EffectPlan:
             out.extend(e.fields)
         return out
 
+    def missing_reads(self) -> list[tuple[str, str]]:
+        """(effect, field) for every field an active effect reads that neither the core nor an active
+        effect provides (empty for a consistent plan: plan_effects refuses any other)."""
+        have = {f.name for f in self.fields}
+        return [(e.name, r) for e in self.effects for r in (e.reads(self.scene) if callable(e.reads) else e.reads)
+                if r not in have]
+
     @property
     def kernels(self) -> list[str]:
+        """The kernels the scene's step launches (names; "cg_*", "newton:*" stand for a family), in the
+        order of the effects that declare them; tests/test_composed_step.py checks the list against a
+        launch counter over real steps of every shipped scene."""
         seen: list[str] = []
         for e in self.effects:
-            for k in e.kernels:
+            for k in (e.kernels(self.scene) if callable(e.kernels) else e.kernels):
                 if k not in seen:
                     seen.append(k)
         return seen
@@ -155,6 +203,8 @@ def plan_effects(scene) -> EffectPlan:
     """Derive the active effects from a validated scene."""
     s = scene.solver
     names = ["continuity", "eos.tait", "pressure.symmetric"]
+    names += ["scheme.explicit"] if s.scheme in ("explicit", "auto") else []
+    names += ["scheme.semi_implicit"] if s.scheme in ("semi_implicit", "auto") else []
     if any(abs(g) > 0 for g in scene.gravity):
         names.append("gravity")
     if s.density_diffusion != "none" and s.delta > 0:
@@ -175,7 +225,12 @@ def plan_effects(scene) -> EffectPlan:
     disabled = set(scene.effects_disable)
     if "viscosity.morris1997" in disabled:
         disabled.add("viscosity.implicit_zago2018")
-    return EffectPlan([_BY_NAME[n] for n in names if n not in disabled])
+    plan = EffectPlan([_BY_NAME[n] for n in names if n not in disabled], scene)
+    missing = plan.missing_reads()
+    if missing:  # a defect of this table, not of the scene
+        raise RuntimeError("effect plan reads fields nobody provides: "
+                           + ", ".join(f"{e} reads {f}" for e, f in missing))
+    return plan
 
 
 def lava_effects(scene) -> list[str]:
@@ -195,3 +250,54 @@ def lava_effects(scene) -> list[str]:
         if v.yield_stress_law == "dragoni1989":
             out.append("rheology.yield_dragoni1989")
     return out
+
+
+# -- the kernels an effect's step launches, from the scene ---------------------------------------------
+def _schemes(scene) -> tuple[str, ...]:
+    s = scene.solver.scheme
+    return ("explicit", "semi_implicit") if s == "auto" else (s,)
+
+
+def _correctors(scene) -> tuple[str, ...]:
+    return tuple({"explicit": "corrector_explicit", "semi_implicit": "corrector_semi_implicit"}[k]
+                 for k in _schemes(scene))
+
+
+def _has_boundary(scene) -> bool:
+    return bool(scene.boundary) or bool(getattr(scene, "body", None)) or bool(getattr(scene, "solid", None))
+
+
+def _mark_wet(scene) -> tuple[str, ...]:
+    """mark_wet runs when dry boundary particles skip their neighbour loops (solve/integrators.py)."""
+    return ("mark_wet",) if scene.solver.skip_dry_boundary and _has_boundary(scene) else ()
+
+
+def _implicit_walls(scene) -> bool:
+    """solve/linear.py ViscousSolver: wall velocities mirrored as functions of the unknowns."""
+    lin, s = scene.solver.linear, scene.solver
+    return bool(lin.implicit_walls and s.noslip != "none" and lin.operator == "assembled" and _has_boundary(scene))
+
+
+def _implicit_kernels(scene) -> tuple[str, ...]:
+    lin = scene.solver.linear
+    out = ("assemble_viscous", "apply_assembled" if lin.operator == "assembled" else "apply_matrix_free")
+    if _implicit_walls(scene):
+        return out + ("wall_mirror_assemble", "wall_mirror_apply", "bicg_*", "cg_record")
+    return out + ("cg_*",)
+
+
+def _coupling_kernels(scene) -> tuple[str, ...]:
+    out = ("body_place", "body_half_pose", "body_loads")
+    if "semi_implicit" in _schemes(scene) and "viscosity.morris1997" not in scene.effects_disable:
+        out += ("body_viscous_implicit",) + (("wall_mirror_apply",) if _implicit_walls(scene) else ())
+    out += ("body_reduce", "body_apply", "body_record")
+    if any(b.mode != "free" for b in scene.body):  # a tile (build/bodies.py: kind "tile" unless free)
+        out += ("wall_record",)
+    return out + ("newton:*", "body_copy_state", "body_status")
+
+
+def _probe_kernels(scene) -> tuple[str, ...]:
+    q = {p.quantity for p in scene.probe}
+    return (("probe_place",) + (("probe_point",) if q & {"pressure", "velocity"} else ())
+            + (("probe_height_levels",) if "height" in q else ()) + ("probe_finish",))
+

@@ -22,6 +22,7 @@ from .errors import BlowUpError
 from .model import build, kinetic_energy
 from .scene.loader import scene_to_dict
 from .health import Health
+from .recorder import Recorder
 from .stepper import Stepper
 
 log = logging.getLogger("lavastruct")
@@ -137,33 +138,6 @@ class Simulation:
             log.info("auto: switching to %s (%.3g vs %.3g wall s per simulated s)", best, rate[best], rate[self.scheme])
         self.scheme = best
 
-    def _frame_extra(self) -> dict:
-        return self.coupling.frame_arrays(self.state) if self.coupling is not None else {}
-
-    # -- checkpoints and resume ---------------------------------------------------------------
-    def _checkpoint(self, writer, run: dict):
-        """Write DIR/checkpoint.h5 atomically (io/hdf5.py write_checkpoint) with everything a step
-        depends on and the host counters of the loop and of result.h5 (``run``)."""
-        from .io.hdf5 import write_checkpoint
-
-        writer.f.flush()  # result.h5 on disk holds every row the checkpoint counts
-        arrays = dict(model_v_wall=self.model.v_wall.numpy(), model_wall_nd=self.model.wall_nd.numpy())
-        for name in ("xh", "vh", "rhoh", "ph", "a", "drho", "dt_terms", "dt_log", "health", "vmax", "t", "step"):
-            arrays[name] = getattr(self.state, name).numpy()
-        arrays["dt_array"] = self.state.dt.numpy()
-        si = self.solvers.get("semi_implicit")
-        if si is not None:
-            arrays["linear_stats"] = si.linear.stats.numpy()
-        if self.probes is not None:
-            arrays["probes_next_t"] = self.probes.next_t.numpy()
-        run = dict(run, scheme=self.scheme, steps_by_scheme=self.steps_by_scheme, run_id=writer.run_id,
-                   writer=writer.lengths())
-        t, step = run["t"], self.steps()
-        write_checkpoint(writer.dir / "checkpoint.h5", self.state, t, step, run["dt"],
-                         self.coupling.checkpoint_arrays() if self.coupling is not None else None,
-                         arrays=arrays, run=run, scene=writer.scene_json)
-        self.last_checkpoint = (writer.dir / "checkpoint.h5", t, step)
-
     def restore(self, path: str | Path) -> dict:
         """Load ``path`` (a checkpoint.h5 of this scene) into the state, the solvers, the effects and
         the bodies; the run loop continues from it (``run(..., resume=True)``). Returns its host
@@ -232,29 +206,16 @@ class Simulation:
         """Step to t_end writing DIR/result.h5. ``resume``: continue the run in ``out_dir`` from the state
         ``restore`` loaded (result.h5 is truncated to the rows that checkpoint counts). Stops early, with
         status "interrupted" and a checkpoint, once ``stop_signal`` is set (at the next sync)."""
-        from .io.hdf5 import RunWriter
-
         s, o = self.scene.solver, self.scene.output
         t_end = t_end if t_end is not None else s.t_end
         interval = o.interval or t_end / 20.0
         every_steps = int(getattr(o, "checkpoint_every_steps", 0) or 0)
         every_s = 60.0 * float(getattr(o, "checkpoint_every_minutes", 0.0) or 0.0)
-        writer = None
         r = self._resume if resume else None
         if resume and r is None:
             raise ValueError("run(resume=True) needs restore(checkpoint) first")
-        if out_dir is not None:
-            if r is not None:
-                writer = RunWriter(Path(out_dir), self.model, scene_to_dict(self.scene), s.scheme, resume=r)
-            else:
-                writer = RunWriter(Path(out_dir), self.model, scene_to_dict(self.scene), s.scheme)
-                writer.write_static(self.state)
-                if self.coupling is not None:
-                    writer.write_bodies(self.coupling)
-                    writer.append_bodies(self.coupling.sync_rows(0.0))
-                if self.probes is not None:
-                    writer.write_probes(self.probes)
-                writer.write_frame(self.state, 0.0, 0, 0.0, o.boundary, self._frame_extra())
+        rec = Recorder(self, out_dir, resume=r)
+        keep = rec.active and o.checkpoint
         summary = RunSummary()
         bar = _progress(t_end, progress)
         wall0 = time.perf_counter()
@@ -267,8 +228,8 @@ class Simulation:
         def counters():
             return dict(t=t, dt=dt, next_out=next_out, steps_total=steps_total, interval=interval)
 
-        if writer is not None and o.checkpoint and r is None:
-            self._checkpoint(writer, counters())  # t = 0: a blow-up or a kill always has a state to go back to
+        if keep and r is None:
+            rec.checkpoint(counters())  # t = 0: a blow-up or a kill always has a state to go back to
         last_ck_step, last_ck_wall = steps_total, time.perf_counter()
         completed = False
         try:
@@ -281,60 +242,42 @@ class Simulation:
                     n = min(n, max_steps - steps_total)
                 c0 = time.perf_counter()
                 self.advance(n)
-                t = self.time()
+                t = self.time()   # the sync: everything below reads the device
                 dt = self.dt()
                 wp.synchronize_device(self.device)
                 chunk = time.perf_counter() - c0
                 steps_total += n
-                if self.probes is not None:  # drained every sync (a run without a file too: no ring overflow)
-                    rows = self.probes.read()
-                    if writer is not None:
-                        writer.append_probes(rows)  # before the health check: kept up to a blow-up
+                rec.probes()
                 self.check_health()
                 self._choose_scheme(chunk, n)
+                rec.rows(t)
                 frame = False
-                if writer is not None:
-                    writer.append_diagnostics(self.diagnostics())
-                    if "semi_implicit" in self.solvers:
-                        for it, res in self.solvers["semi_implicit"].linear.read_history():
-                            writer.append_diagnostics({"solve_iterations": it, "solve_residual": res})
-                    if self.coupling is not None:
-                        writer.append_bodies(self.coupling.sync_rows(t))
-                    if t >= next_out * (1 - 1e-9) or t >= t_end * (1 - 1e-9):
-                        writer.write_frame(self.state, t, self.steps(), dt, o.boundary, self._frame_extra())
-                        frame = True
-                        while next_out <= t:
-                            next_out += interval
-                elif t >= next_out:
+                if t >= next_out * (1 - 1e-9) or t >= t_end * (1 - 1e-9):
+                    rec.frame(t, dt)
+                    frame = rec.active
                     while next_out <= t:
                         next_out += interval
                 bar.update(t, dt, steps_total, time.perf_counter() - wall0)
-                if writer is not None and o.checkpoint:
+                if keep:
                     now = time.perf_counter()
                     due = frame or (every_steps and steps_total - last_ck_step >= every_steps) or \
                         (every_s and now - last_ck_wall >= every_s) or self.stop_signal is not None
                     if due:
-                        self._checkpoint(writer, counters())
+                        rec.checkpoint(counters())
                         last_ck_step, last_ck_wall = steps_total, now
             completed = self.stop_signal is None or t >= t_end * (1 - 1e-9)
             if not completed:
                 summary.status = "interrupted"
                 summary.message = f"interrupted by signal {self.stop_signal} at t = {t:.6g} s"
-                if writer is not None and o.checkpoint and (self.last_checkpoint is None
-                                                            or self.last_checkpoint[2] != self.steps()):
-                    self._checkpoint(writer, counters())
+                if keep and (self.last_checkpoint is None or self.last_checkpoint[2] != self.steps()):
+                    rec.checkpoint(counters())
         except BlowUpError as e:
             summary.status, summary.message = "blow-up", str(e)
-            if writer is not None:
-                writer.set_attr("status", "blow-up")
-                writer.set_attr("error", str(e))
-                (writer.dir / "FAILED.txt").write_text(str(e) + "\n" + self.checkpoint_note() + "\n")
+            rec.failed("blow-up", str(e), self.checkpoint_note())
             raise
         except BaseException as e:  # KeyboardInterrupt, an error in a kernel or the writer: never "ok"
             summary.status = "interrupted" if isinstance(e, KeyboardInterrupt) else "error"
-            if writer is not None:
-                writer.set_attr("status", summary.status)
-                writer.set_attr("error", f"{type(e).__name__}: {e}")
+            rec.failed(summary.status, f"{type(e).__name__}: {e}")
             raise
         finally:
             bar.close()
@@ -343,17 +286,7 @@ class Simulation:
             summary.wall_s = time.perf_counter() - wall0
             summary.scheme_steps = dict(self.steps_by_scheme)
             summary.linear = self.linear_stats()
-            if writer is not None:
-                summary.frames = writer.n_frames
-                if completed:
-                    writer.set_attr("status", "ok")
-                elif summary.status == "interrupted" and summary.message:
-                    writer.set_attr("status", "interrupted")
-                    writer.set_attr("error", summary.message)
-                writer.set_attr("wall_s", summary.wall_s)
-                writer.set_attr("steps", steps_total)
-                writer.set_attr("t", t)
-                writer.close()
+            rec.close(summary, completed)
         ls = summary.linear
         if ls and ls.get("not_converged"):
             log.warning("%d of %d linear solves did not reach the tolerance %.3g (max residual %.3g)",

@@ -1,6 +1,7 @@
 """Only the effects a scene calls for: their fields are the only ones allocated, their kernels
 the only ones launched; a scene with no bodies builds no coupling."""
 
+import fnmatch
 import sys
 
 import warp as wp
@@ -12,6 +13,11 @@ from lavastruct.scene import scene_from_dict
 from lavastruct.solve.integrators import make_solver
 
 THERMAL = ("temperature", "T", "dTdt", "heat")
+
+
+def _undeclared(names, plan) -> set:
+    """Launched kernels no active effect declares (a declared "cg_*" stands for its family)."""
+    return {n for n in names if not any(fnmatch.fnmatchcase(n, d) for d in plan.kernels)}
 
 
 def launched_kernels(scene, monkeypatch, steps=2):
@@ -39,11 +45,8 @@ def test_isothermal_scene_has_no_thermal_field_or_kernel(monkeypatch):
     fields = state.fields()
     assert not any(t in fields for t in THERMAL)
     assert not any("heat" in n or "thermal" in n or "temperature" in n for n in names), names
-    # every launched kernel is declared by an active effect (plus the CG internals)
-    declared = set(plan.kernels)
-    undeclared = {n for n in names if n not in declared and not n.startswith("cg_") and n != "reset_dt_terms"
-                  and n != "compute_dt"}
-    assert not undeclared, undeclared
+    # every launched kernel is declared by an active effect
+    assert not _undeclared(names, plan), _undeclared(names, plan)
 
 
 def test_explicit_scene_builds_no_linear_solver(monkeypatch):
@@ -69,8 +72,8 @@ def test_disabled_effect_is_not_launched(monkeypatch):
     """effects_disable removes density diffusion from the plan and from the step: every launched
     kernel is one the remaining effects declare (plus the dt pair), and the step's density rates
     differ from those of the same scene with diffusion on (the switch acts: were it ignored, the
-    rates would be equal). Density diffusion is a term of the fused fluid_rates kernel, switched
-    by a runtime flag (issue 15 asks for it to be compiled out)."""
+    rates would be equal). Density diffusion is a term of the fused fluid_rates kernel, compiled in or
+    out per scene (sph/fluid.py make_fluid_rates: one specialisation per flag tuple, key "fluid_rates")."""
     import numpy as np
 
     # a column released from uniform density: the diffusion term (the deviation from the hydrostatic
@@ -82,8 +85,7 @@ def test_disabled_effect_is_not_launched(monkeypatch):
     assert "density_diffusion.fourtakas2019" not in plan.names
     model, state, names = launched_kernels(scene, monkeypatch, steps=1)
     assert model.params.diffusion == 0
-    undeclared = {n for n in names if n not in set(plan.kernels) and n not in ("reset_dt_terms", "compute_dt")}
-    assert not undeclared, undeclared
+    assert not _undeclared(names, plan), _undeclared(names, plan)
     on = scene_from_dict(base)
     assert "density_diffusion.fourtakas2019" in plan_effects(on).names
     model_on, state_on, _ = launched_kernels(on, monkeypatch, steps=1)
@@ -106,8 +108,7 @@ def test_thermal_scene_allocates_and_launches_heat(monkeypatch):
     assert {"T", "dTdt", "surface_area", "strain_rate"} <= set(state.fields())
     assert {"heat_conduction_cleary_monaghan1999", "heat_surface_cooling", "heat_predict", "heat_correct",
             "rheology_vft", "rheology_papanastasiou1987"} <= names
-    undeclared = {n for n in names if n not in set(plan.kernels) and n not in ("reset_dt_terms", "compute_dt")}
-    assert not undeclared, undeclared
+    assert not _undeclared(names, plan), _undeclared(names, plan)
     scene = scene_from_dict(channel(1e-3 / 10, 1e-3, 1e-6, 1e-4, solver={"c0": 1e-3},
                                     material={"density": 2350.0, "viscosity": {"law": "vft"}}))
     _, state, names = launched_kernels(scene, monkeypatch)

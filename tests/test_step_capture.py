@@ -22,11 +22,22 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENES = [("dam_break", []), ("hydrostatic", []), ("poiseuille", []),
           ("poiseuille", ['solver.scheme="semi_implicit"']),
           ("lava_column", ["solver.dp=0.04"]), ("lava_drop", ["solver.dp=0.04"]),
-          ("crucible_incline", ["solver.dp=0.04"]), ("spheric_test2", ["solver.dp=0.1"])]
+          ("crucible_incline", ["solver.dp=0.04"]), ("spheric_test2", ["solver.dp=0.1"]),
+          ("dam_break_viscous", ["solver.dp=0.04"])]
 
 
 def _sim(name, ov):
     return Simulation(load_scene(ROOT / "scenarios" / f"{name}.toml", ov), DEVICE)
+
+
+def _spy_host_reads(monkeypatch) -> list:
+    """Record every device-to-host read (wp.array.numpy) and host synchronisation while patched."""
+    reads = []
+    real_numpy, real_sync, real_sync_dev = wp.array.numpy, wp.synchronize, wp.synchronize_device
+    monkeypatch.setattr(wp.array, "numpy", lambda self: reads.append("numpy") or real_numpy(self))
+    monkeypatch.setattr(wp, "synchronize", lambda *a_, **k: reads.append("sync") or real_sync(*a_, **k))
+    monkeypatch.setattr(wp, "synchronize_device", lambda *a_, **k: reads.append("sync") or real_sync_dev(*a_, **k))
+    return reads
 
 
 @pytest.mark.parametrize("name,ov", SCENES, ids=[f"{n}{'-' + o[0] if o else ''}" for n, o in SCENES])
@@ -42,9 +53,11 @@ def test_a_captured_step_replays_the_uncaptured_one(name, ov, monkeypatch):
         return real(kernel, *args, **kw)
 
     sa.step()
+    reads = _spy_host_reads(monkeypatch)
     monkeypatch.setattr(wp, "launch", spy)
     sa.step()
-    monkeypatch.setattr(wp, "launch", real)
+    monkeypatch.undo()
+    assert reads == [], f"{name}: a step read the device back: {reads}"
     for _ in range(3):
         sa.step()
     sb.step()
@@ -78,11 +91,7 @@ def test_a_coupled_step_with_a_held_dt_is_captured(name, ov, monkeypatch):
     assert held > 0 and held == b.stepper.held and a.coupling.host_dt == held
     assert held <= a.model.scene.solver.dt_hold_safety * float(a.state.dt_log.numpy()[0]) * (1 + 1e-6)
     sa, sb = a.solvers[a.scheme], b.solvers[b.scheme]
-    reads = []
-    real_numpy, real_sync, real_sync_dev = wp.array.numpy, wp.synchronize, wp.synchronize_device
-    monkeypatch.setattr(wp.array, "numpy", lambda self: reads.append("numpy") or real_numpy(self))
-    monkeypatch.setattr(wp, "synchronize", lambda *a_, **k: reads.append("sync") or real_sync(*a_, **k))
-    monkeypatch.setattr(wp, "synchronize_device", lambda *a_, **k: reads.append("sync") or real_sync_dev(*a_, **k))
+    reads = _spy_host_reads(monkeypatch)
     sa.step()
     monkeypatch.undo()
     assert reads == [], f"{name}: a held coupled step read the device back: {reads}"

@@ -1,8 +1,9 @@
 """Lava physics: temperature, heat transfer, cooling and temperature- / strain-rate-dependent viscosity.
 
-Imported only by :func:`lavastruct.solve.integrators.make_extensions` when a scene activates a
-``heat.*`` or ``rheology.*`` effect (see :func:`lavastruct.effects.lava_effects`); importing it
-registers the extensions. One module per published method:
+Imported only when a scene activates a ``heat.*`` or ``rheology.*`` effect (see
+:func:`lavastruct.effects.lava_effects`): the effect table names each effect's runtime class
+(``lavastruct.lava.extension:...``), resolved lazily by :func:`lavastruct.effects.runtime_class`.
+One module per published method:
 
   rheology_vft.py                  Vogel-Fulcher-Tammann law (GPUSPH lava test constants)
   rheology_arrhenius.py            Arrhenius law
@@ -11,7 +12,5 @@ registers the extensions. One module per published method:
   heat_cleary_monaghan1999.py      SPH conduction, harmonic-mean conductivity
   cooling_radiation_convection.py  free-surface radiation + convection, colour-gradient area
   temperature.py                   predictor-corrector of T
-  extension.py                     the step hooks (Extension subclasses) and their registration
+  extension.py                     the step hooks (Extension subclasses)
 """
-
-from . import extension  # noqa: F401

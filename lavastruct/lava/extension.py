@@ -1,10 +1,11 @@
-"""Step hooks of the lava effects (see :class:`lavastruct.solve.integrators.Extension`) and their
-registration in ``integrators.EXTENSIONS``.
+"""Step hooks of the lava effects (see :class:`lavastruct.solve.integrators.Extension`); the effect
+table (lavastruct/effects.py, ``runtime``) names the class of each effect.
 
 HeatExtension (effect ``heat.temperature``): initial T per fluid region / solid, material
 arrays (conductivity, solid heat capacity, mode); after the rates of each stage the conduction
-(``heat.conduction_*``, after the mirrored temperature of fixed-temperature solids) and surface-cooling (``heat.cooling_*``) rates; T* in ``predict`` and
-T^(n+1) in ``correct``; the thermal dt limit at stage 0 when conduction is on.
+(``heat.conduction_*``, after the mirrored temperature of fixed-temperature solids) and surface-cooling
+(``heat.cooling_*``) rates; T* in ``predict`` and T^(n+1) in ``correct``; the thermal dt limit at stage 0
+when conduction is on.
 TemperatureViscosity (``rheology.vft`` / ``rheology.arrhenius``): mu from the stage's T before
 the rates (lagged at the start of the stage). YieldViscosity (``rheology.papanastasiou1987``):
 strain rate of the stage, then the regularised yield viscosity on top of the law's mu, with a constant
@@ -19,7 +20,7 @@ import numpy as np
 import warp as wp
 
 from ..model import constant_viscosity
-from ..solve.integrators import EXTENSIONS, Extension
+from ..solve.integrators import Extension
 from ..sph.kernels import lattice_gradient_factor
 from . import cooling_radiation_convection as cool
 from . import heat_cleary_monaghan1999 as cond
@@ -188,8 +189,3 @@ class YieldViscosity(Extension):
         wp.launch(yield_papanastasiou1987.rheology_papanastasiou1987, dim=m.n, device=m.device,
                   inputs=[gd, m.kind, *self.args, T, *self.law_args], outputs=[st.mu])
 
-
-EXTENSIONS["heat.temperature"] = HeatExtension
-EXTENSIONS["rheology.vft"] = TemperatureViscosity
-EXTENSIONS["rheology.arrhenius"] = TemperatureViscosity
-EXTENSIONS["rheology.papanastasiou1987"] = YieldViscosity

@@ -88,14 +88,19 @@ class _Base:
                       inputs=[self.grid.id, m.params, x, m.kind, st.active, m.support * (1.0 + 1e-4)],
                       outputs=[self.wet])
         if self.boundary_pass:
-            wp.launch(F.boundary_state, dim=m.n, device=m.device,
+            # specialised per scene: dummy pressure, no-slip rule, bodies (absent terms are not compiled)
+            boundary_state = F.make_boundary_state(bool(self.dummy), int(self.noslip), m.n_body_particles > 0)
+            wp.launch(boundary_state, dim=m.n, device=m.device,
                       inputs=[self.grid.id, m.params, x, v, rho, p, m.kind, st.active, m.v_wall, m.wall_nd,
-                              1 if self.dummy else 0, self.noslip, m.body_start, self.wet])
+                              m.body_start, self.wet])
         for e in self.extensions:
             e.before_rates(self, stage)
-        wp.launch(F.fluid_rates, dim=m.n, device=m.device,
+        # specialised per scene and stage: viscosity, diffusion model, dt terms, dynamic boundary
+        fluid_rates = F.make_fluid_rates(bool(include_viscosity), int(m.params.diffusion), bool(want_dt),
+                                         bool(m.dynamic_boundary))
+        wp.launch(fluid_rates, dim=m.n, device=m.device,
                   inputs=[self.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, st.mu, m.v_wall,
-                          include_viscosity, m.dynamic_boundary, m.body_start, want_dt, self.wet],
+                          m.body_start, self.wet],
                   outputs=[st.a, st.drho, st.dt_terms])
         for e in self.extensions:
             e.after_rates(self, stage)
@@ -116,6 +121,21 @@ class _Base:
         m, st = self.model, self.state
         wp.launch(F.wrap_and_check, dim=m.n, device=m.device,
                   inputs=[m.params, st.x, st.v, st.rho, m.kind, st.active, m.v_limit], outputs=[st.health, st.vmax])
+
+    def estimate_dt(self) -> tuple[float, float]:
+        """(explicit, semi-implicit) dt [s] the state allows now: one rates pass at instant n with the
+        explicit viscous term (the effects' hooks set viscosity and the thermal limit), then the
+        limits with and without the viscous one (GPUSPH's conditions, sph/fluid.py compute_dt). Reads
+        the device back: for ``lavastruct validate``, not inside a step. Advances nothing (the state's
+        t and step counter are restored)."""
+        st = self.state
+        t, step = st.t.numpy().copy(), st.step.numpy().copy()
+        self._begin()
+        self._rates(st.x, st.v, st.rho, st.p, 1, 1)
+        self._choose_dt(1)
+        st.t.assign(t)
+        st.step.assign(step)
+        return self.predicted_dt(viscous=True), self.predicted_dt(viscous=False)
 
     def predicted_dt(self, viscous: bool) -> float:
         """The dt the last step's rates allow with (explicit) or without the viscous limit (host read)."""
@@ -198,19 +218,21 @@ class SemiImplicitSolver(_Base):
         self._end()
 
 
-#: effect name -> factory(model, state) -> Extension; filled by the modules that implement them
-EXTENSIONS: dict[str, object] = {}
-
-
 def make_extensions(model, state) -> list:
-    """The runtime extensions of the scene's active effects, built once and shared by solvers."""
-    if any(n.startswith(("heat.", "rheology.")) for n in model.plan.names):
-        from .. import lava  # noqa: F401  (registers the lava extensions; not imported by other scenes)
-    if "coupling.newton" in model.plan.names:
-        from .. import coupling  # noqa: F401  (registers coupling.newton; imports Newton only for scenes with bodies)
-    if "probes" in model.plan.names:
-        from ..sph import probes  # noqa: F401  (registers the probe sampler; needs neither lava/ nor coupling/)
-    return [EXTENSIONS[n](model, state) for n in model.plan.names if n in EXTENSIONS]
+    """The runtime extensions of the scene's active effects (in plan order), built once and shared by
+    the solvers. Each effect's class is named in the effect table (lavastruct/effects.py ``runtime``)
+    and imported only here, only when the effect is active (Newton only for scenes with bodies)."""
+    from ..effects import runtime_class
+
+    out, built = [], {}
+    for e in model.plan.effects:
+        if not e.runtime:
+            continue
+        cls = runtime_class(e)
+        if cls not in built:  # one extension serves the effects that share a class (rheology laws)
+            built[cls] = cls(model, state)
+            out.append(built[cls])
+    return out
 
 
 def make_solver(model, state, scheme: str | None = None, extensions=None):

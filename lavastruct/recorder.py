@@ -1,0 +1,123 @@
+"""The recorder: what a run writes, called by the run loop at host syncs only (DIR/result.h5 through
+io/hdf5.py RunWriter, DIR/checkpoint.h5, DIR/FAILED.txt). A run without an output directory gets a
+recorder that writes nothing (``Recorder(sim, None)``) but still drains the probe ring.
+
+At each sync: probe rows (before the health check, so they are kept up to a blow-up), then, once
+the state is known healthy, the diagnostics row, the linear-solver history, one row per body, and
+the frame when an output time is reached; checkpoints when due (at t = 0, at every frame, every N
+steps or minutes, on a signal).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .scene.loader import scene_to_dict
+
+
+class Recorder:
+    def __init__(self, sim, out_dir: str | Path | None, resume: dict | None = None):
+        from .io.hdf5 import RunWriter
+
+        self.sim = sim
+        self.boundary = sim.scene.output.boundary
+        self.writer = None
+        if out_dir is None:
+            return
+        scene, scheme = scene_to_dict(sim.scene), sim.scene.solver.scheme
+        if resume is not None:
+            self.writer = RunWriter(Path(out_dir), sim.model, scene, scheme, resume=resume)
+            return
+        w = self.writer = RunWriter(Path(out_dir), sim.model, scene, scheme)
+        w.write_static(sim.state)
+        if sim.coupling is not None:
+            w.write_bodies(sim.coupling)
+            w.append_bodies(sim.coupling.sync_rows(0.0))
+        if sim.probes is not None:
+            w.write_probes(sim.probes)
+        w.write_frame(sim.state, 0.0, 0, 0.0, self.boundary, self._frame_extra())
+
+    @property
+    def active(self) -> bool:
+        return self.writer is not None
+
+    def _frame_extra(self) -> dict:
+        c = self.sim.coupling
+        return c.frame_arrays(self.sim.state) if c is not None else {}
+
+    # -- at a sync ----------------------------------------------------------------------
+    def probes(self):
+        """Drain the probe ring (every sync, with or without a file: the ring never overflows)."""
+        if self.sim.probes is not None:
+            rows = self.sim.probes.read()
+            if self.writer is not None:
+                self.writer.append_probes(rows)
+
+    def rows(self, t: float):
+        """The diagnostics row, the solve history and the body rows of the chunk that ended at t."""
+        w, sim = self.writer, self.sim
+        if w is None:
+            return
+        w.append_diagnostics(sim.diagnostics())
+        if "semi_implicit" in sim.solvers:
+            for it, res in sim.solvers["semi_implicit"].linear.read_history():
+                w.append_diagnostics({"solve_iterations": it, "solve_residual": res})
+        if sim.coupling is not None:
+            w.append_bodies(sim.coupling.sync_rows(t))
+
+    def frame(self, t: float, dt: float):
+        if self.writer is not None:
+            self.writer.write_frame(self.sim.state, t, self.sim.steps(), dt, self.boundary, self._frame_extra())
+
+    def checkpoint(self, run: dict):
+        """Write DIR/checkpoint.h5 atomically (io/hdf5.py write_checkpoint) with everything a step
+        depends on and the host counters of the loop and of result.h5 (``run``)."""
+        from .io.hdf5 import write_checkpoint
+
+        sim, w = self.sim, self.writer
+        st = sim.state
+        w.f.flush()  # result.h5 on disk holds every row the checkpoint counts
+        arrays = dict(model_v_wall=sim.model.v_wall.numpy(), model_wall_nd=sim.model.wall_nd.numpy())
+        for name in ("xh", "vh", "rhoh", "ph", "a", "drho", "dt_terms", "dt_log", "health", "vmax", "t", "step"):
+            arrays[name] = getattr(st, name).numpy()
+        arrays["dt_array"] = st.dt.numpy()
+        si = sim.solvers.get("semi_implicit")
+        if si is not None:
+            arrays["linear_stats"] = si.linear.stats.numpy()
+        if sim.probes is not None:
+            arrays["probes_next_t"] = sim.probes.next_t.numpy()
+        run = dict(run, scheme=sim.scheme, steps_by_scheme=sim.steps_by_scheme, run_id=w.run_id,
+                   writer=w.lengths())
+        t, step = run["t"], sim.steps()
+        write_checkpoint(w.dir / "checkpoint.h5", st, t, step, run["dt"],
+                         sim.coupling.checkpoint_arrays() if sim.coupling is not None else None,
+                         arrays=arrays, run=run, scene=w.scene_json)
+        sim.last_checkpoint = (w.dir / "checkpoint.h5", t, step)
+
+    # -- the end ------------------------------------------------------------------------
+    def failed(self, status: str, error: str, note: str | None = None):
+        """Mark the run ``status`` with ``error``; a blow-up also gets DIR/FAILED.txt with ``note``."""
+        if self.writer is None:
+            return
+        self.writer.set_attr("status", status)
+        self.writer.set_attr("error", error)
+        if note is not None:
+            (self.writer.dir / "FAILED.txt").write_text(error + "\n" + note + "\n")
+
+    def close(self, summary, completed: bool):
+        w = self.writer
+        if w is None:
+            return
+        summary.frames = w.n_frames
+        if completed:
+            w.set_attr("status", "ok")
+        elif summary.status == "interrupted" and summary.message:
+            w.set_attr("status", "interrupted")
+            w.set_attr("error", summary.message)
+        w.set_attr("wall_s", summary.wall_s)
+        w.set_attr("steps", summary.steps)
+        w.set_attr("t", summary.t)
+        w.close()
+
+
+__all__ = ["Recorder"]
