@@ -4,14 +4,16 @@
 # (device time is scarce): lava = the source's lava scenes (timing, a short lava-drop run),
 # converge = Huppert front vs resolution, si = the lava-column explicit vs semi-implicit set,
 # drag = fixed sphere in a periodic array vs resolution, stokes = the settling tube, wall = the wall impact at
-# dp 0.01 and 0.005 (issue 11), spheric = SPHERIC Test 2 at three resolutions (issue 11). A short call:
+# dp 0.01 and 0.005 (issue 11), spheric = SPHERIC Test 2 at three resolutions (issue 11), cap = the crucible with
+# the lava at the cap (issue 12), coupled = wall_impact free / fixed / adaptive dt (issue 12), profile = per-kernel
+# GPU time (issue 12), issue12 = wall + coupled + profile. A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 part=${1:-all}
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$OUT/card.txt"
-if [ "$part" = wall ] || [ "$part" = wall+spheric ] || [ "$part" = wall+cap ] || [ "$part" = all ]; then
+if [ "$part" = wall ] || [ "$part" = wall+spheric ] || [ "$part" = wall+cap ] || [ "$part" = issue12 ] || [ "$part" = all ]; then
   # issue 11: the real wall at resolution (timing, filtered peak tile loads, dp 0.01 vs 0.005)
   timeout ${WALL_TIMEOUT:-330} python3 benchmarks/wall_resolution.py --device cuda:0 --dp ${WALL_DP:-0.01 0.005} \
     --t-end ${WALL_T_END:-1.0} --out "$OUT/wall_resolution_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -24
@@ -28,6 +30,23 @@ if [ "$part" = cap ] || [ "$part" = wall+cap ] || [ "$part" = all ]; then
       --set fluid.0.temperature=1100 --set solver.dp=$dp --steps ${CAP_STEPS:-100} --warmup 3 \
       --variants explicit semi_implicit --out "$OUT" --tag cap_dp$dp 2>&1 | grep -v "^Warp\|^Module" | tail -6
   done
+fi
+if [ "$part" = coupled ] || [ "$part" = issue12 ] || [ "$part" = all ]; then
+  # issue 12: the coupled step captured with a held dt; the coupling's share = 1 - fixed / free at dp 0.005
+  fixed=""; for k in 0 1 2 3 4 5 6 7 8; do fixed="$fixed --set body.$k.mode=\"fixed\""; done
+  timeout ${COUPLED_TIMEOUT:-150} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp ${COUPLED_DP:-0.005} \
+    --steps ${COUPLED_STEPS:-300} --warmup 5 --variant free=explicit --variant fixed=explicit $fixed \
+    --variant adaptive=explicit --set 'solver.dt_hold="off"' --out "$OUT/run_wall_impact_coupled.json" 2>&1 \
+    | grep -v "^Warp\|^Module" | tail -8
+fi
+if [ "$part" = profile ] || [ "$part" = issue12 ] || [ "$part" = all ]; then
+  # issue 12: per-kernel GPU time of the crucible step with the lava at the cap, and of the coupled wall step
+  timeout ${PROFILE_TIMEOUT:-90} python3 benchmarks/profile_step.py scenarios/crucible_incline.toml --device cuda:0 \
+    --set fluid.0.temperature=1100 --scheme semi_implicit --steps 5 --warmup 3 --out "$OUT/profile_crucible_cap.json" \
+    2>&1 | grep -v "^Warp\|^Module" | head -30
+  timeout ${PROFILE_TIMEOUT:-90} python3 benchmarks/profile_step.py scenarios/wall_impact.toml --device cuda:0 --dp 0.005 \
+    --set 'solver.dt_hold="on"' --steps 5 --warmup 3 --out "$OUT/profile_wall_impact.json" 2>&1 \
+    | grep -v "^Warp\|^Module" | head -30
 fi
 if [ "$part" = lava ] || [ "$part" = all ]; then
   timeout 200 python3 benchmarks/explicit_vs_semi_implicit.py scenarios/crucible_incline.toml --device cuda:0 \

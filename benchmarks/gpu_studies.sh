@@ -38,6 +38,7 @@ OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 WORK=${WORK:-/tmp/studies}; mkdir -p "$WORK"
 DEVICE=${DEVICE:-cuda:0}
 CRUCIBLE_DP=${CRUCIBLE_DP:-0.02,0.014,0.01}; CRUCIBLE_T_END=${CRUCIBLE_T_END:-1.0}
+WALL_SCENE=${WALL_SCENE:-scenarios/wall_impact_small.toml}
 WALL_DP=${WALL_DP:-0.025,0.0167,0.0125}; WALL_T_END=${WALL_T_END:-0.6}
 CRUCIBLE_TIMEOUT=${CRUCIBLE_TIMEOUT:-260}; WALL_TIMEOUT=${WALL_TIMEOUT:-130}; WARM_TIMEOUT=${WARM_TIMEOUT:-120}
 WARM_T_END=${WARM_T_END:-0.003}
@@ -70,7 +71,7 @@ study() {  # name scene metric timeout dps t_end
 }
 
 warm scenarios/crucible_incline.toml "${CRUCIBLE_DP%%,*}"
-warm scenarios/wall_impact_small.toml "${WALL_DP%%,*}"
+warm "$WALL_SCENE" "${WALL_DP%%,*}"
 study crucible scenarios/crucible_incline.toml front:y "$CRUCIBLE_TIMEOUT" "$CRUCIBLE_DP" "$CRUCIBLE_T_END"
-study wall scenarios/wall_impact_small.toml tile_peak "$WALL_TIMEOUT" "$WALL_DP" "$WALL_T_END"
+study wall "$WALL_SCENE" tile_peak "$WALL_TIMEOUT" "$WALL_DP" "$WALL_T_END"
 echo "total $SECONDS s"

@@ -69,8 +69,8 @@ def main(argv=None):
         r = sim.coupling.sync_rows(sim.time())
         U = superficial_velocity(sim, L, 0)
         trace.append([sim.time(), U / U_ref, float(r["force"][0, 0]) / F])
-        print(f"t = {sim.time():.4f} s, {sim.steps()} steps: U / U_ref = {U / U_ref:.4f}, F_body / F = {trace[-1][2]:.4f}",
-              flush=True)
+        print(f"t = {sim.time():.4f} s, {sim.steps()} steps: U / U_ref = {U / U_ref:.4f}, "
+              f"F_body / F = {trace[-1][2]:.4f}", flush=True)
     wall = time.perf_counter() - w0
     f_p = pressure_share(sim, wp) / F
     print(f"pressure part of the force on the sphere: {f_p:.4f} F (isolated Stokes sphere: 1/3)")
@@ -92,7 +92,8 @@ def pressure_share(sim, wp) -> float:
     solver = next(iter(sim.solvers.values()))
     solver.grid.build(st.x, solver.cell)
     wp.launch(CK.body_loads, dim=cp.nbb, device=m.device,
-              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, st.mu, cp.start, 0],
+              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, st.mu,
+                      cp.start, 0],
               outputs=[cp.body_force])
     return float(cp.body_force.numpy().astype(np.float64).sum(0)[0])
 

@@ -99,8 +99,8 @@ def test_cooling_shortens_the_flow():
     T = sim.state.extra["T"].numpy()[:nf]
     mu = sim.state.mu.numpy()[:nf]
     shorter = 1 - (cool[-1] - x0) / (iso[-1] - x0)
-    print(f"cooling: isothermal fronts {np.round(iso, 3)}, cooled {np.round(cool, 3)} m; advance {shorter:.0%} shorter; "
-          f"mean T {T.mean():.0f} K, mean mu {mu.mean():.0f} Pa s (T0 1323 K, mu0 59.4 Pa s)")
+    print(f"cooling: isothermal fronts {np.round(iso, 3)}, cooled {np.round(cool, 3)} m; advance {shorter:.0%} "
+          f"shorter; mean T {T.mean():.0f} K, mean mu {mu.mean():.0f} Pa s (T0 1323 K, mu0 59.4 Pa s)")
     # free-surface detection in the disordered flow: no flagged particle in the interior, walls included.
     # Interior = farther than one kernel support 2h from every void of the x-z section (the flow is y-invariant,
     # periodic over 6 rows): a void is a point of the tank section whose nearest particle, fluid or solid, is

@@ -173,5 +173,6 @@ def test_conduction_into_a_conducting_solid():
         T = sim.state.extra["T"].numpy()
         ref = np.where(z > 0, erf_halfspace(np.abs(z), t, T1, Tc, kap1), erf_halfspace(np.abs(z), t, T2, Tc, kap2))
         errs.append((t, float(np.max(np.abs(T[near] - ref[near])) / (T1 - T2))))
-    print(f"two half-spaces: contact T {Tc:.1f} K; max |T - T_ref| / (T1 - T2):", [f"{t:.2f} s: {e:.4f}" for t, e in errs])
+    print(f"two half-spaces: contact T {Tc:.1f} K; max |T - T_ref| / (T1 - T2):",
+          [f"{t:.2f} s: {e:.4f}" for t, e in errs])
     assert all(e < 0.02 for _, e in errs), errs

@@ -283,7 +283,8 @@ def test_dragoni1989_wiring_isothermal_and_with_temperature():
     assert tau.max() > 10 * tau[tau > 0].min() and np.any(tau == 0.0)  # a real spread, and above the liquidus
     ref = np.minimum(vft(Tz) + tau * (1.0 - np.exp(-m * gd)) / gd, CAP)
     rel = np.abs(mu / ref - 1.0)
-    print(f"\ndragoni1989 in a VFT scene: tau_y {tau.min():.3g}..{tau.max():.3g} Pa, max rel. error of mu {rel.max():.2e}")
+    print(f"\ndragoni1989 in a VFT scene: tau_y {tau.min():.3g}..{tau.max():.3g} Pa, "
+          f"max rel. error of mu {rel.max():.2e}")
     np.testing.assert_array_less(rel, 2e-5)
     # the tau_y term is resolved at this tolerance: at the coldest particles it is > 100 x the tolerance of mu
     assert np.max(tau * (1.0 - np.exp(-m * gd)) / gd / ref) > 100 * 2e-5

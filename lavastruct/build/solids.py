@@ -102,7 +102,8 @@ def solid_from_config(b, key: str, dp: float, layers: int) -> Solid:
         return Solid("plane", vel, dict(point=np.asarray(b.point, float), normal=n / np.linalg.norm(n)))
     if b.type == "incline":
         th = math.radians(b.angle)
-        n = np.array([math.sin(th), 0.0, math.cos(th)]) if b.axis == "y" else np.array([0.0, math.sin(th), math.cos(th)])
+        n = (np.array([math.sin(th), 0.0, math.cos(th)]) if b.axis == "y"
+             else np.array([0.0, math.sin(th), math.cos(th)]))
         return Solid("incline", vel, dict(point=np.asarray(b.point, float), normal=n))
     if b.type == "mesh":
         v, f = load_mesh(b.file, b.scale, b.translate, key + ".file")

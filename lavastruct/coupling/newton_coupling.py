@@ -308,7 +308,8 @@ class NewtonCoupling(Extension):
                           self.base_point, m.params],
                   outputs=[self.F, self.T_com, self.T_base, self.p_max])
         wp.launch(K.body_apply, dim=self.nb, device=dev,
-                  inputs=[self.F, self.T_com, self.relax, st.dt, self.dynamic, self.f_ext, self.joint, self.break_force],
+                  inputs=[self.F, self.T_com, self.relax, st.dt, self.dynamic, self.f_ext, self.joint,
+                          self.break_force],
                   outputs=[self.F_app, self.T_app, self.impulse, self.released, self.joint_enabled,
                            self.s0.body_f, self.s1.body_f])
         self._record()

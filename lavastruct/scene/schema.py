@@ -78,12 +78,15 @@ class SolverConfig:
     dp: float = param(unit="m", doc="particle spacing", gt=0)
     h_factor: float = param(1.3, doc="smoothing length h = h_factor * dp (Wendland C2 support 2h)", gt=0.5, le=3.0)
     scheme: str = param("explicit", choices=("explicit", "semi_implicit", "auto"),
-                        doc="GPUSPH predictor-corrector, explicit or with implicit viscosity; auto picks the cheaper per chunk of steps")
+                        doc="GPUSPH predictor-corrector, explicit or with implicit viscosity; auto picks the cheaper "
+                            "per chunk of steps")
     t_end: float = param(unit="s", doc="simulated end time", gt=0)
     dt_max: float = param(1e-3, unit="s", doc="upper bound on the time step", gt=0)
     dt_min: float = param(1e-9, unit="s", doc="a step below this is a blow-up: the run stops with a diagnosis", gt=0)
-    c0: float = param(0.0, unit="m/s", doc="reference sound speed; 0 = 10 x max(expected speed, sqrt(2 |g| H_fluid))", ge=0)
-    v_expected: float = param(0.0, unit="m/s", doc="expected maximum flow speed used to set c0 (0 = from gravity)", ge=0)
+    c0: float = param(0.0, unit="m/s", doc="reference sound speed; 0 = 10 x max(expected speed, sqrt(2 |g| H_fluid))",
+                      ge=0)
+    v_expected: float = param(0.0, unit="m/s", doc="expected maximum flow speed used to set c0 (0 = from gravity)",
+                              ge=0)
     boundary_model: str = param("dynamic", choices=("dynamic", "dummy"),
                                 doc="dynamic boundary particles (Crespo et al. 2007) or dummy particles with pressure "
                                     "extrapolation and no-slip (Adami, Hu & Adams 2012)")
@@ -100,8 +103,8 @@ class SolverConfig:
     viscosity_average: str = param("arithmetic", choices=("arithmetic", "harmonic"),
                                    doc="pair viscosity in the Morris term")
     lattice_renormalise: bool = param(True, doc="scale the kernel gradient and the Morris operator so they are exact "
-                                                "for linear / quadratic fields on the initial lattice (2.1% and 3.1% at "
-                                                "h = 1.3 dp; see sph/kernels.py)")
+                                                "for linear / quadratic fields on the initial lattice (2.1% and 3.1% "
+                                                "at h = 1.3 dp; see sph/kernels.py)")
     v_limit: float = param(0.0, unit="m/s", doc="a speed above this is a blow-up (0 = 2 c0)", ge=0)
     sync_interval: int = param(20, doc="steps between host reads of time and health (output, progress)", gt=0)
     cuda_graph: bool = param(True, doc="capture a step in a CUDA graph when running on CUDA")
@@ -135,9 +138,10 @@ class ViscosityConfig:
     mu_ref: float = param(0.0, unit="Pa s", doc="Arrhenius viscosity at T_ref", ge=0)
     T_ref: float = param(0.0, unit="K", doc="Arrhenius reference temperature", ge=0)
     E_a: float = param(0.0, unit="J/mol", doc="Arrhenius activation energy", ge=0)
-    mu_max: float = param(0.0, unit="Pa s", doc="upper cap on the viscosity (0 = none); with nu_max the smaller applies", ge=0)
-    nu_max: float = param(0.0, unit="m^2/s", doc="upper cap on the kinematic viscosity, mu <= nu_max rho0 (0 = none; the "
-                                                  "source uses 46.45, 81.93 and 67258)", ge=0)
+    mu_max: float = param(0.0, unit="Pa s",
+                          doc="upper cap on the viscosity (0 = none); with nu_max the smaller applies", ge=0)
+    nu_max: float = param(0.0, unit="m^2/s", doc="upper cap on the kinematic viscosity, mu <= nu_max rho0 (0 = none; "
+                                                  "the source uses 46.45, 81.93 and 67258)", ge=0)
     yield_law: str = param("none", choices=("none", "bingham", "herschel_bulkley"),
                            doc="yield stress (Papanastasiou 1987 regularisation): mu_eff = mu_T gd^(n-1) + "
                                "tau_y (1 - exp(-m gd)) / gd, gd the strain-rate norm, mu_T the law above "
@@ -155,7 +159,8 @@ class ViscosityConfig:
     dragoni_T_liquidus: float = param(0.0, unit="K", doc="dragoni1989 liquidus temperature T_L (tau_y = 0 at and "
                                                          "above it); required by dragoni1989", ge=0)
     flow_index: float = param(1.0, doc="Herschel-Bulkley index n (bingham: 1)", gt=0)
-    regularisation: float = param(100.0, unit="s", doc="Papanastasiou exponent m (mu_eff -> mu_T + tau_y m at rest)", gt=0)
+    regularisation: float = param(100.0, unit="s", doc="Papanastasiou exponent m (mu_eff -> mu_T + tau_y m at rest)",
+                                  gt=0)
 
 
 @dataclass(kw_only=True)
@@ -163,7 +168,8 @@ class MaterialConfig:
     """The fluid."""
 
     density: float = param(unit="kg/m^3", doc="reference density rho0", gt=0)
-    eos: str = param("tait", choices=("tait",), doc="equation of state p = B((rho/rho0)^gamma - 1), B = c0^2 rho0/gamma")
+    eos: str = param("tait", choices=("tait",),
+                     doc="equation of state p = B((rho/rho0)^gamma - 1), B = c0^2 rho0/gamma")
     gamma: float = param(7.0, doc="Tait exponent", gt=0)
     viscosity: ViscosityConfig = section(ViscosityConfig)
 
@@ -202,8 +208,10 @@ class BoundaryConfig:
     scale: float = param(1.0, doc="mesh scale factor", gt=0)
     translate: list[float] = param([0.0, 0.0, 0.0], unit="m", doc="mesh translation", length=3)
     velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s",
-                                  doc="wall velocity (tangential motion of a static surface, e.g. a Couette lid)", length=3)
-    temperature: float = param(0.0, unit="K", doc="initial (fixed: constant) temperature (0 = heat.T_ground; thermal scenes only)",
+                                  doc="wall velocity (tangential motion of a static surface, e.g. a Couette lid)",
+                                  length=3)
+    temperature: float = param(0.0, unit="K",
+                               doc="initial (fixed: constant) temperature (0 = heat.T_ground; thermal scenes only)",
                                ge=0)
     thermal: str = param("fixed", choices=("fixed", "conducting"),
                          doc="fixed: the solid keeps its temperature; conducting: it heats up with its own density, "
@@ -221,11 +229,12 @@ class HeatConfig:
     conduction: str = param("none", choices=("none", "cleary_monaghan1999"),
                             doc="SPH conduction (Cleary & Monaghan 1999, harmonic-mean conductivity between materials)")
     cooling: str = param("none", choices=("none", "radiation_convection"),
-                         doc="free-surface loss eps sigma (T^4 - T_air^4) + h_c (T - T_air) on particles detected as free "
-                             "surface (kernel-sum deficit), area from the colour gradient")
+                         doc="free-surface loss eps sigma (T^4 - T_air^4) + h_c (T - T_air) on particles detected as "
+                             "free surface (kernel-sum deficit), area from the colour gradient")
     cp: float = param(1150.0, unit="J/(kg K)", doc="specific heat of the fluid", gt=0)
     k: float = param(2.0, unit="W/(m K)", doc="thermal conductivity of the fluid", ge=0)
-    T_fluid: float = param(1323.0, unit="K", doc="initial fluid temperature (a region's temperature overrides it)", gt=0)
+    T_fluid: float = param(1323.0, unit="K", doc="initial fluid temperature (a region's temperature overrides it)",
+                           gt=0)
     T_ground: float = param(300.0, unit="K", doc="temperature of solids (a boundary's temperature overrides it)", gt=0)
     T_air: float = param(300.0, unit="K", doc="ambient air temperature", gt=0)
     emissivity: float = param(0.95, doc="surface emissivity eps", ge=0, le=1)
@@ -335,7 +344,8 @@ class Scene:
     name: str = param("scene", doc="scene name; the default output directory is runs/<name> (no '/', '\\\\', "
                                    "':' or control characters, not only dots)")
     description: str = param("", doc="free text")
-    gravity: list[float] = param([0.0, 0.0, -9.81], unit="m/s^2", doc="body acceleration (gravity or a driving force)", length=3)
+    gravity: list[float] = param([0.0, 0.0, -9.81], unit="m/s^2", doc="body acceleration (gravity or a driving force)",
+                                 length=3)
     effects_disable: list[str] = param([], doc="effects to switch off by name (see `lavastruct validate`)")
     domain: DomainConfig = param(doc=DomainConfig.__doc__)
     solver: SolverConfig = param(doc=SolverConfig.__doc__)
