@@ -1,9 +1,12 @@
-"""Physical effects: what each reads, writes and launches, and which ones a scene activates.
+"""Physical effects: what each reads, writes and launches, the scene predicate that activates it,
+the fields it owns and the class of its step hooks, in one table (``EFFECTS``).
 
-A step is composed once, from the active list: an absent effect allocates no field and
-launches no kernel. ``lavastruct validate`` prints this list; tests check it (an isothermal
-scene has no temperature field and no thermal kernel; a scene with no bodies builds no
-coupling).
+The step is composed once, from the active list (``plan_effects``: the effects whose predicate holds,
+in table order): an absent effect allocates no field, imports no module (its ``runtime`` class is
+resolved only when active: Newton only for scenes with bodies) and launches no kernel.
+``lavastruct validate`` prints this list and the kernels the step launches; tests check both (an
+isothermal scene has no temperature field and no thermal kernel; a scene with no bodies builds no
+coupling; tests/test_composed_step.py counts the launches of every shipped scene).
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ class Effect:
     #: "module:Class" of the step hooks (solve/integrators.py Extension) the effect contributes, imported
     #: only when the effect is active (runtime_class); "" for effects that are terms of the core kernels
     runtime: str = ""
+    #: the scene predicate that activates the effect (evaluated on a validated scene, imports nothing)
+    active: Callable = lambda scene: True
 
 
 CORE_FIELDS = (
@@ -61,11 +66,14 @@ EFFECTS: tuple[Effect, ...] = (
     Effect("eos.tait", "Batchelor 1967; Monaghan 1994, J. Comput. Phys. 110:399, eq. 3.1",
            ("rho",), ("p",), lambda sc: ("predictor",) + _correctors(sc)),
     Effect("pressure.symmetric", "Monaghan 1992, eq. 3.3", ("x", "rho", "p", "mass"), ("a",), ("fluid_rates",)),
-    Effect("gravity", "body acceleration", (), ("a",), ("fluid_rates",)),
+    Effect("gravity", "body acceleration", (), ("a",), ("fluid_rates",),
+           active=lambda sc: any(abs(g) > 0 for g in sc.gravity)),
     Effect("density_diffusion.molteni2009", "Molteni & Colagrossi 2009, Comput. Phys. Commun. 180:861, eq. 9",
-           ("x", "rho", "mass"), ("drho",), ("fluid_rates",), optional=True),
+           ("x", "rho", "mass"), ("drho",), ("fluid_rates",), optional=True,
+           active=lambda sc: sc.solver.density_diffusion == "molteni2009" and sc.solver.delta > 0),
     Effect("density_diffusion.fourtakas2019", "Fourtakas et al. 2019, Comput. Fluids 190:346, eq. 14",
-           ("x", "rho", "mass"), ("drho",), ("fluid_rates",), optional=True),
+           ("x", "rho", "mass"), ("drho",), ("fluid_rates",), optional=True,
+           active=lambda sc: sc.solver.density_diffusion == "fourtakas2019" and sc.solver.delta > 0),
     Effect("viscosity.morris1997", "Morris, Fox & Zhu 1997, J. Comput. Phys. 136:214, eq. 8",
            ("x", "v", "rho", "mu", "mass"), ("a",), ("fluid_rates",), optional=True),
     Effect("viscosity.implicit_zago2018", "Zago et al. 2018, J. Comput. Phys. 375:854 (semi-implicit scheme)",
@@ -74,65 +82,84 @@ EFFECTS: tuple[Effect, ...] = (
             FieldSpec("cg_z", "vec3", "m/s", "(N,)", "preconditioned residual"),
             FieldSpec("cg_p", "vec3", "m/s", "(N,)", "search direction"),
             FieldSpec("cg_Ap", "vec3", "kg m/s", "(N,)", "operator times search direction"),
-            FieldSpec("cg_b", "vec3", "kg m/s", "(N,)", "right-hand side")), ),
+            FieldSpec("cg_b", "vec3", "kg m/s", "(N,)", "right-hand side")),
+           active=lambda sc: sc.solver.scheme in ("semi_implicit", "auto")),
     Effect("boundary.dynamic_crespo2007", "Crespo, Gomez-Gesteira & Dalrymple 2007, CMC 5:173",
-           ("x", "v_wall", "rho"), ("rho", "p"), lambda sc: ("fluid_rates",) + _mark_wet(sc)),
+           ("x", "v_wall", "rho"), ("rho", "p"), lambda sc: ("fluid_rates",) + _mark_wet(sc),
+           active=lambda sc: sc.solver.boundary_model == "dynamic"),
     Effect("boundary.dummy_adami2012", "Adami, Hu & Adams 2012, J. Comput. Phys. 231:7057, eqs. 22-28",
-           ("x", "v", "p", "rho", "v_wall"), ("p", "rho", "v"), lambda sc: ("boundary_state",) + _mark_wet(sc)),
-    Effect("noslip.adami2012", "Adami, Hu & Adams 2012, eq. 23", ("x", "v", "v_wall"), ("v",), ("boundary_state",)),
+           ("x", "v", "p", "rho", "v_wall"), ("p", "rho", "v"), lambda sc: ("boundary_state",) + _mark_wet(sc),
+           active=lambda sc: sc.solver.boundary_model == "dummy"),
+    Effect("noslip.adami2012", "Adami, Hu & Adams 2012, eq. 23", ("x", "v", "v_wall"), ("v",), ("boundary_state",),
+           active=lambda sc: sc.solver.noslip == "adami2012"),
     Effect("noslip.morris1997", "Morris, Fox & Zhu 1997, sec. 3 (mirrored wall velocity)",
-           ("x", "v", "v_wall"), ("v",), ("boundary_state",)),
-    Effect("periodic", "minimum-image neighbour search", ("x",), ("x",), ("wrap_and_check",)),
+           ("x", "v", "v_wall"), ("v",), ("boundary_state",),
+           active=lambda sc: sc.solver.noslip == "morris1997"),
+    Effect("periodic", "minimum-image neighbour search", ("x",), ("x",), ("wrap_and_check",),
+           active=lambda sc: bool(sc.domain.periodic)),
     # the time integration (solve/integrators.py): one of the two schemes, or both for "auto"
     Effect("scheme.explicit", "GPUSPH predictor-corrector, explicit (Zago et al. 2018, sec. 2; the source poster)",
            ("x", "v", "rho", "a", "drho"), ("x", "v", "rho", "p"),
-           ("reset_dt_terms", "compute_dt", "predictor", "corrector_explicit", "wrap_and_check")),
+           ("reset_dt_terms", "compute_dt", "predictor", "corrector_explicit", "wrap_and_check"),
+           active=lambda sc: sc.solver.scheme in ("explicit", "auto")),
     Effect("scheme.semi_implicit", "GPUSPH predictor-corrector, semi-implicit viscosity, trapezoidal positions "
            "(Zago et al. 2018, J. Comput. Phys. 375:854)", ("x", "v", "rho", "a", "drho"), ("x", "v", "rho", "p"),
            ("reset_dt_terms", "compute_dt", "predictor", "explicit_rhs", "corrector_semi_implicit",
-            "wrap_and_check")),
+            "wrap_and_check"),
+           active=lambda sc: sc.solver.scheme in ("semi_implicit", "auto")),
     Effect("coupling.newton", "two-way rigid-body coupling, staggered (body particles as moving boundaries, "
            "Bouscasse et al. 2013, Comput. Fluids 82:78 for the force sum; Newton SolverXPBD, Macklin et al. 2016)",
            ("x", "v", "rho", "p", "mass", "mu"), ("x", "v", "v_wall"),
            lambda sc: _coupling_kernels(sc),
            (FieldSpec("body_force", "vec3", "N", "(Nbb,)", "fluid force on each body particle, world frame"),),
-           runtime="lavastruct.coupling.newton_coupling:NewtonCoupling"),
+           runtime="lavastruct.coupling.newton_coupling:NewtonCoupling",
+           active=lambda sc: bool(getattr(sc, "body", None))),
     # lava physics (lavastruct/lava/): temperature, heat transfer, temperature- and strain-rate-dependent viscosity
     Effect("heat.temperature", "GPUSPH predictor-corrector applied to T (Zago et al. 2018)", ("dTdt",), ("T",),
            ("heat_predict", "heat_correct"),
            (FieldSpec("T", "float32", "K", "(N,)", "temperature (fluid and boundary particles)"),
             FieldSpec("T_half", "float32", "K", "(N,)", "temperature at the half step n*"),
             FieldSpec("dTdt", "float32", "K/s", "(N,)", "temperature rate")),
-           runtime="lavastruct.lava.extension:HeatExtension"),
+           runtime="lavastruct.lava.extension:HeatExtension",
+           active=lambda sc: (sc.heat.conduction != "none" or sc.heat.cooling != "none"
+                               or sc.material.viscosity.law in ("vft", "arrhenius"))),
     Effect("heat.conduction_cleary_monaghan1999",
            "Cleary & Monaghan 1999, J. Comput. Phys. 148:227 (harmonic-mean conductivity form)",
-           ("x", "rho", "mass", "T"), ("dTdt",), ("heat_wall_temperature", "heat_conduction_cleary_monaghan1999")),
+           ("x", "rho", "mass", "T"), ("dTdt",), ("heat_wall_temperature", "heat_conduction_cleary_monaghan1999"),
+           active=lambda sc: sc.heat.conduction == "cleary_monaghan1999"),
     Effect("heat.cooling_radiation_convection",
            "Stefan-Boltzmann radiation + Newton convection; surface area from the colour gradient (Brackbill, Kothe "
            "& Zemach 1992, J. Comput. Phys. 100:335)",
            ("x", "rho", "mass", "T"), ("dTdt",), ("heat_surface_cooling",),
-           (FieldSpec("surface_area", "float32", "m^2", "(N,)", "free-surface area of the particle (0 inside)"),)),
+           (FieldSpec("surface_area", "float32", "m^2", "(N,)", "free-surface area of the particle (0 inside)"),),
+           active=lambda sc: sc.heat.cooling == "radiation_convection"),
     Effect("rheology.vft", "Vogel 1921, Fulcher 1925, Tammann & Hesse 1926; GPUSPH lava test (Zago et al.)",
-           ("T",), ("mu",), ("rheology_vft",), runtime="lavastruct.lava.extension:TemperatureViscosity"),
+           ("T",), ("mu",), ("rheology_vft",), runtime="lavastruct.lava.extension:TemperatureViscosity",
+           active=lambda sc: sc.material.viscosity.law == "vft"),
     Effect("rheology.arrhenius", "Arrhenius form, e.g. Dragoni 1989, J. Volcanol. Geotherm. Res. 37:39",
            ("T",), ("mu",), ("rheology_arrhenius",),
-           runtime="lavastruct.lava.extension:TemperatureViscosity"),
+           runtime="lavastruct.lava.extension:TemperatureViscosity",
+           active=lambda sc: sc.material.viscosity.law == "arrhenius"),
     Effect("rheology.papanastasiou1987",
            "Papanastasiou 1987, J. Rheol. 31:385 (regularised Bingham / Herschel-Bulkley)",
            ("x", "v", "rho", "mass", "mu"), ("mu",), ("rheology_strain_rate", "rheology_papanastasiou1987"),
            (FieldSpec("strain_rate", "float32", "1/s", "(N,)", "strain-rate norm sqrt(2 D:D)"),),
-           runtime="lavastruct.lava.extension:YieldViscosity"),
+           runtime="lavastruct.lava.extension:YieldViscosity",
+           active=lambda sc: sc.material.viscosity.yield_law != "none"),
     Effect("rheology.yield_dragoni1989", "Dragoni 1989, Bull. Volcanol. 51:88 (yield stress b (exp(c (T_L - T)) - 1), "
            "evaluated inside rheology_papanastasiou1987: per particle from T where heat.temperature is active, "
            "else once on the host at the initial temperature)",
-           lambda sc: ("T",) if "heat.temperature" in lava_effects(sc) else (), ("mu",), ()),
+           lambda sc: ("T",) if "heat.temperature" in lava_effects(sc) else (), ("mu",), (),
+           active=lambda sc: (sc.material.viscosity.yield_law != "none"
+                                   and sc.material.viscosity.yield_stress_law == "dragoni1989")),
     # measurement only (lavastruct/sph/probes.py): reads the state at t^n, writes nothing the flow sees
     Effect("probes", "Shepard-normalised SPH interpolation (Shepard 1968; Monaghan 1992 eq. 2.1) at [[probe]] "
            "points, free-surface height from the kernel-sum threshold 0.5 (as DualSPHysics' MeasureTool, "
            "Crespo et al. 2015, Comput. Phys. Commun. 187:204)",
            ("x", "v", "rho", "p", "mass", "active"), (),
            lambda sc: _probe_kernels(sc),
-           runtime="lavastruct.sph.probes:ProbeSampler"),
+           runtime="lavastruct.sph.probes:ProbeSampler",
+           active=lambda sc: bool(getattr(sc, "probe", None))),
 )
 
 _BY_NAME = {e.name: e for e in EFFECTS}
@@ -200,32 +227,13 @@ class EffectPlan:
 
 
 def plan_effects(scene) -> EffectPlan:
-    """Derive the active effects from a validated scene."""
-    s = scene.solver
-    names = ["continuity", "eos.tait", "pressure.symmetric"]
-    names += ["scheme.explicit"] if s.scheme in ("explicit", "auto") else []
-    names += ["scheme.semi_implicit"] if s.scheme in ("semi_implicit", "auto") else []
-    if any(abs(g) > 0 for g in scene.gravity):
-        names.append("gravity")
-    if s.density_diffusion != "none" and s.delta > 0:
-        names.append(f"density_diffusion.{s.density_diffusion}")
-    names.append("viscosity.morris1997")
-    if s.scheme in ("semi_implicit", "auto"):
-        names.append("viscosity.implicit_zago2018")
-    names.append("boundary.dynamic_crespo2007" if s.boundary_model == "dynamic" else "boundary.dummy_adami2012")
-    if s.noslip != "none":
-        names.append(f"noslip.{s.noslip}")
-    if scene.domain.periodic:
-        names.append("periodic")
-    if getattr(scene, "body", None):
-        names.append("coupling.newton")
-    names.extend(lava_effects(scene))
-    if getattr(scene, "probe", None):
-        names.append("probes")
+    """The active effects of a validated scene: every effect of the table whose predicate holds, in
+    table order (the order of the step hooks), less those named in ``effects_disable`` (disabling the
+    Morris viscosity disables its implicit solve too)."""
     disabled = set(scene.effects_disable)
     if "viscosity.morris1997" in disabled:
         disabled.add("viscosity.implicit_zago2018")
-    plan = EffectPlan([_BY_NAME[n] for n in names if n not in disabled], scene)
+    plan = EffectPlan([e for e in EFFECTS if e.name not in disabled and e.active(scene)], scene)
     missing = plan.missing_reads()
     if missing:  # a defect of this table, not of the scene
         raise RuntimeError("effect plan reads fields nobody provides: "
@@ -235,21 +243,7 @@ def plan_effects(scene) -> EffectPlan:
 
 def lava_effects(scene) -> list[str]:
     """Effects of lava physics a scene activates: none for an isothermal Newtonian scene."""
-    h, v = scene.heat, scene.material.viscosity
-    out = []
-    if h.conduction != "none" or h.cooling != "none" or v.law in ("vft", "arrhenius"):
-        out.append("heat.temperature")
-    if h.conduction != "none":
-        out.append(f"heat.conduction_{h.conduction}")
-    if h.cooling != "none":
-        out.append(f"heat.cooling_{h.cooling}")
-    if v.law in ("vft", "arrhenius"):
-        out.append(f"rheology.{v.law}")
-    if v.yield_law != "none":
-        out.append("rheology.papanastasiou1987")
-        if v.yield_stress_law == "dragoni1989":
-            out.append("rheology.yield_dragoni1989")
-    return out
+    return [e.name for e in EFFECTS if e.name.startswith(("heat.", "rheology.")) and e.active(scene)]
 
 
 # -- the kernels an effect's step launches, from the scene ---------------------------------------------
