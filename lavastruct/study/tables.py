@@ -93,18 +93,26 @@ def pareto_png(rows: list[dict], path: Path, metric: str) -> str | None:
     on = sorted((r for r in pts if r["pareto"]), key=lambda r: r["wall_s"])
     ax.scatter([r["wall_s"] for r in off], [r["error"] for r in off], c="0.6", label="dominated")
     ax.plot([r["wall_s"] for r in on], [r["error"] for r in on], "o-", c="C3", label="Pareto front")
-    for r in pts:
-        ax.annotate(r["label"], (r["wall_s"], r["error"]), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    for r in pts:  # each point names its member and its values: readable whatever ticks the range gets
+        ax.annotate(f"{r['label']} ({r['wall_s']:.3g} s, {r['error']:.2g})", (r["wall_s"], r["error"]),
+                    textcoords="offset points", xytext=(4, 4), fontsize=7)
     ax.set_xscale("log")
     ax.set_yscale("log")
     from matplotlib.ticker import FuncFormatter
 
-    def _minor(v, _pos):  # label the 2 and 5 of each decade only (all minor labels of a narrow range overlap)
-        m = v / 10 ** math.floor(math.log10(v)) if v > 0 else 0
-        return f"{v:g}" if abs(m - 2) < 1e-6 or abs(m - 5) < 1e-6 else ""
+    def _minor_for(values):
+        """Minor tick labels: every minor tick when the data span less than a decade (no major tick may
+        fall inside), else the 2 and 5 of each decade only (all minor labels of a wide range overlap)."""
+        v = [x for x in values if x > 0]
+        narrow = bool(v) and max(v) / min(v) < 10.0
 
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_minor_formatter(FuncFormatter(_minor))
+        def fmt(x, _pos):
+            m = x / 10 ** math.floor(math.log10(x)) if x > 0 else 0
+            return f"{x:g}" if narrow or abs(m - 2) < 1e-6 or abs(m - 5) < 1e-6 else ""
+        return FuncFormatter(fmt)
+
+    ax.xaxis.set_minor_formatter(_minor_for([r["wall_s"] for r in pts]))
+    ax.yaxis.set_minor_formatter(_minor_for([r["error"] for r in pts]))
     ax.set_xlabel("wall time of the run loop [s]")
     ax.set_ylabel(f"error ({metric})")
     ax.grid(True, which="both", alpha=0.3)
