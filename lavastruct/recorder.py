@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .io.layout import Diagnostics as D
 from .scene.loader import scene_to_dict
 
 
@@ -61,7 +62,7 @@ class Recorder:
         w.append_diagnostics(sim.diagnostics())
         if "semi_implicit" in sim.solvers:
             for it, res in sim.solvers["semi_implicit"].linear.read_history():
-                w.append_diagnostics({"solve_iterations": it, "solve_residual": res})
+                w.append_diagnostics({D.SOLVE_ITERATIONS: it, D.SOLVE_RESIDUAL: res})
         if sim.coupling is not None:
             w.append_bodies(sim.coupling.sync_rows(t))
 

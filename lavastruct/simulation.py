@@ -22,6 +22,7 @@ from .errors import BlowUpError
 from .model import build, kinetic_energy
 from .scene.loader import scene_to_dict
 from .health import Health
+from .io.layout import Diagnostics as D
 from .recorder import Recorder
 from .stepper import Stepper
 
@@ -105,17 +106,16 @@ class Simulation:
 
     def diagnostics(self) -> dict:
         lg = self.state.dt_log.numpy()
-        row = dict(t=self.time(), step=self.steps(), dt=float(self.state.dt.numpy()[0]), dt_limit=float(lg[0]),
-                   dt_acceleration=float(lg[1]), dt_sound=float(lg[2]), dt_viscous=float(lg[3]),
-                   kinetic_energy=kinetic_energy(self.model, self.state),
-                   vmax=float(self.state.vmax.numpy()[0]), lost=int(self.state.health.numpy()[2]),
-                   scheme=0 if self.scheme == "explicit" else 1)
+        row = {D.T: self.time(), D.STEP: self.steps(), D.DT: float(self.state.dt.numpy()[0]), D.DT_LIMIT: float(lg[0]),
+               D.DT_ACCELERATION: float(lg[1]), D.DT_SOUND: float(lg[2]), D.DT_VISCOUS: float(lg[3]),
+               D.KINETIC_ENERGY: kinetic_energy(self.model, self.state), D.VMAX: float(self.state.vmax.numpy()[0]),
+               D.LOST: int(self.state.health.numpy()[2]), D.SCHEME: 0 if self.scheme == "explicit" else 1}
         if self.stepper.hold:
-            row.update(dt_held=self.stepper.held, dt_held_over_limit=self.health.held_over_limit)
+            row.update({D.DT_HELD: self.stepper.held, D.DT_HELD_OVER_LIMIT: self.health.held_over_limit})
         ls = self.linear_stats()
         if ls:
-            row.update(cg_solves=ls["solves"], cg_iterations=ls["iterations"], cg_not_converged=ls["not_converged"],
-                       cg_last_residual=ls["last_residual"])
+            row.update({D.CG_SOLVES: ls["solves"], D.CG_ITERATIONS: ls["iterations"],
+                        D.CG_NOT_CONVERGED: ls["not_converged"], D.CG_LAST_RESIDUAL: ls["last_residual"]})
         self.state.vmax.zero_()
         return row
 

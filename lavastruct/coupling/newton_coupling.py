@@ -50,6 +50,7 @@ import math
 import numpy as np
 import warp as wp
 
+from ..io.layout import Bodies, BodiesWall, Frames
 from ..motion import com_poses, thresholds as motion_thresholds
 from ..solve.integrators import Extension
 from . import kernels as K
@@ -349,18 +350,20 @@ class NewtonCoupling(Extension):
         T = self.sum_dt.numpy().astype(np.float64)
         inv = np.divide(1.0, T, out=np.zeros_like(T), where=T > 0)[:, None]
         had = self.peak_mag.numpy() >= 0.0
-        rows = dict(t=np.full(self.nb, t), force=self.F.numpy(), torque_com=self.T_com.numpy(),
-                    torque_base=self.T_base.numpy(), p_max=np.maximum(self.p_max.numpy(), 0.0),
-                    impulse=self.impulse.numpy(), pose=self.poses(), velocity=self.s0.body_qd.numpy(),
-                    status=self.status.numpy(),
-                    force_mean=self.sum_F.numpy().astype(np.float64) * inv,
-                    torque_com_mean=self.sum_Tc.numpy().astype(np.float64) * inv,
-                    torque_base_mean=self.sum_Tb.numpy().astype(np.float64) * inv, interval=T,
-                    force_peak=np.where(had[:, None], self.peak_F.numpy(), 0.0),
-                    t_peak=np.where(had, self.peak_t.numpy(), 0.0))
+        B, W = Bodies, BodiesWall.ROW_KEYS  # the run file's names (io/layout.py)
+        rows = {B.T: np.full(self.nb, t), B.FORCE: self.F.numpy(), B.TORQUE_COM: self.T_com.numpy(),
+                B.TORQUE_BASE: self.T_base.numpy(), B.P_MAX: np.maximum(self.p_max.numpy(), 0.0),
+                B.IMPULSE: self.impulse.numpy(), B.POSE: self.poses(), B.VELOCITY: self.s0.body_qd.numpy(),
+                B.STATUS: self.status.numpy(),
+                B.FORCE_MEAN: self.sum_F.numpy().astype(np.float64) * inv,
+                B.TORQUE_COM_MEAN: self.sum_Tc.numpy().astype(np.float64) * inv,
+                B.TORQUE_BASE_MEAN: self.sum_Tb.numpy().astype(np.float64) * inv, B.INTERVAL: T,
+                B.FORCE_PEAK: np.where(had[:, None], self.peak_F.numpy(), 0.0),
+                B.T_PEAK: np.where(had, self.peak_t.numpy(), 0.0)}
         wall_had = self.n_tiles > 0 and float(self.wall_peak_mag.numpy()[0]) >= 0.0
-        rows["wall_force_peak"] = self.wall_peak_F.numpy()[0].astype(np.float64) if wall_had else np.zeros(3)
-        rows["wall_t_peak"] = float(self.wall_peak_t.numpy()[0]) if wall_had else 0.0
+        rows[W[BodiesWall.FORCE_PEAK]] = (self.wall_peak_F.numpy()[0].astype(np.float64) if wall_had
+                                          else np.zeros(3))
+        rows[W[BodiesWall.T_PEAK]] = float(self.wall_peak_t.numpy()[0]) if wall_had else 0.0
         self.p_max.fill_(-1e30)
         self._reset_records()
         return rows
@@ -404,5 +407,5 @@ class NewtonCoupling(Extension):
 
     def frame_arrays(self, state) -> dict:
         s = self.start
-        return dict(body_p=state.p.numpy()[s:s + self.nbb], body_force=self.body_force.numpy(),
-                    body_pose=self.poses().astype(np.float32))
+        return {Frames.BODY_P: state.p.numpy()[s:s + self.nbb], Frames.BODY_FORCE: self.body_force.numpy(),
+                Frames.BODY_POSE: self.poses().astype(np.float32)}

@@ -20,8 +20,7 @@ from .layout import (FORMAT, FORMAT_VERSION, RESOLVED_SCENE_FILE, RESULT_FILE, X
                      Boundary, Checkpoint, Diagnostics, Frames, Probes, Root, frame_key, probe_series)
 
 #: /bodies_wall series: the key of each in NewtonCoupling.sync_rows
-_WALL_ROW_KEYS = {BodiesWall.T: Bodies.T, BodiesWall.FORCE_PEAK: "wall_force_peak",
-                  BodiesWall.T_PEAK: "wall_t_peak"}
+_WALL_ROW_KEYS = BodiesWall.ROW_KEYS
 
 
 def _series(group, name: str, tail: tuple, dtype: str, chunk: int):

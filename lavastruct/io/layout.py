@@ -159,20 +159,29 @@ class Diagnostics:
     diagnostics rows (``Simulation.diagnostics``); documented here, written as they come."""
 
     GROUP = "diagnostics"
-    ROWS = _names(
-        Item("t", "s", ("K",), "f8", "time"), Item("step", "", ("K",), "f8", "fluid steps taken"),
-        Item("dt", "s", ("K",), "f8", "the last step's dt"),
-        Item("dt_acceleration", "s", ("K",), "f8", "dt limit of the acceleration criterion"),
-        Item("dt_sound", "s", ("K",), "f8", "dt limit of the sound speed (CFL)"),
-        Item("dt_viscous", "s", ("K",), "f8", "dt limit of the viscous criterion"),
-        Item("kinetic_energy", "J", ("K",), "f8", "kinetic energy of the fluid"),
-        Item("vmax", "m/s", ("K",), "f8", "largest fluid speed since the previous row"),
-        Item("lost", "", ("K",), "f8", "particles that left the domain"),
-        Item("scheme", "", ("K",), "f8", "0 explicit, 1 semi-implicit"),
-        Item("cg_solves", "", ("K",), "f8", "implicit viscous solves (semi-implicit)"),
-        Item("cg_iterations", "", ("K",), "f8", "their conjugate-gradient iterations"),
-        Item("cg_not_converged", "", ("K",), "f8", "solves that did not converge"),
-        Item("cg_last_residual", "-", ("K",), "f8", "relative residual of the last solve"))
+    T = Item("t", "s", ("K",), "f8", "time")
+    STEP = Item("step", "", ("K",), "f8", "fluid steps taken")
+    DT = Item("dt", "s", ("K",), "f8", "the last step's dt (the held dt when solver.dt_hold is on)")
+    DT_LIMIT = Item("dt_limit", "s", ("K",), "f8", "the last step's own dt limit (sph/fluid.py compute_dt)")
+    DT_ACCELERATION = Item("dt_acceleration", "s", ("K",), "f8", "dt limit of the acceleration criterion")
+    DT_SOUND = Item("dt_sound", "s", ("K",), "f8", "dt limit of the sound speed (CFL)")
+    DT_VISCOUS = Item("dt_viscous", "s", ("K",), "f8", "dt limit of the viscous criterion")
+    KINETIC_ENERGY = Item("kinetic_energy", "J", ("K",), "f8", "kinetic energy of the fluid")
+    VMAX = Item("vmax", "m/s", ("K",), "f8", "largest fluid speed since the previous row")
+    LOST = Item("lost", "", ("K",), "f8", "particles that left the domain")
+    SCHEME = Item("scheme", "", ("K",), "f8", "0 explicit, 1 semi-implicit")
+    DT_HELD = Item("dt_held", "s", ("K",), "f8", "the dt held over the chunk (solver.dt_hold on; 0: adaptive)")
+    DT_HELD_OVER_LIMIT = Item("dt_held_over_limit", "", ("K",), "f8",
+                              "steps since t = 0 whose held dt exceeded their own limit")
+    CG_SOLVES = Item("cg_solves", "", ("K",), "f8", "implicit viscous solves (semi-implicit)")
+    CG_ITERATIONS = Item("cg_iterations", "", ("K",), "f8", "their Krylov (CG / BiCGSTAB) iterations")
+    CG_NOT_CONVERGED = Item("cg_not_converged", "", ("K",), "f8", "solves that did not converge")
+    CG_LAST_RESIDUAL = Item("cg_last_residual", "-", ("K",), "f8", "relative residual of the last solve")
+    SOLVE_ITERATIONS = Item("solve_iterations", "", ("S",), "f8", "iterations of every solve, one row per solve")
+    SOLVE_RESIDUAL = Item("solve_residual", "-", ("S",), "f8", "relative residual of every solve")
+    ROWS = _names(T, STEP, DT, DT_LIMIT, DT_ACCELERATION, DT_SOUND, DT_VISCOUS, KINETIC_ENERGY, VMAX, LOST, SCHEME,
+                  DT_HELD, DT_HELD_OVER_LIMIT, CG_SOLVES, CG_ITERATIONS, CG_NOT_CONVERGED, CG_LAST_RESIDUAL,
+                  SOLVE_ITERATIONS, SOLVE_RESIDUAL)
     DTYPE = "f8"
 
 
@@ -244,6 +253,8 @@ class BodiesWall:
                                                          "in the interval")
     T_PEAK = Item("t_peak", "s", ("K",), "f8", "its time t^n + dt/2 (row 0: 0)")
     SERIES = _names(T, FORCE_PEAK, T_PEAK)
+    #: the keys of these series in the rows of NewtonCoupling.sync_rows (beside the /bodies series)
+    ROW_KEYS = {T: Bodies.T, FORCE_PEAK: "wall_force_peak", T_PEAK: "wall_t_peak"}
 
 
 class Probes:
