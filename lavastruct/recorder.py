@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .io.layout import Diagnostics as D
+from .io.layout import Diagnostics as D, Root
 from .scene.loader import scene_to_dict
 
 
@@ -100,8 +100,8 @@ class Recorder:
         """Mark the run ``status`` with ``error``; a blow-up also gets DIR/FAILED.txt with ``note``."""
         if self.writer is None:
             return
-        self.writer.set_attr("status", status)
-        self.writer.set_attr("error", error)
+        self.writer.set_attr(Root.STATUS, status)
+        self.writer.set_attr(Root.ERROR, error)
         if note is not None:
             (self.writer.dir / "FAILED.txt").write_text(error + "\n" + note + "\n")
 
@@ -111,13 +111,13 @@ class Recorder:
             return
         summary.frames = w.n_frames
         if completed:
-            w.set_attr("status", "ok")
-        elif summary.status == "interrupted" and summary.message:
-            w.set_attr("status", "interrupted")
-            w.set_attr("error", summary.message)
-        w.set_attr("wall_s", summary.wall_s)
-        w.set_attr("steps", summary.steps)
-        w.set_attr("t", summary.t)
+            w.set_attr(Root.STATUS, Root.STATUS_OK)
+        elif summary.status == Root.STATUS_INTERRUPTED and summary.message:
+            w.set_attr(Root.STATUS, Root.STATUS_INTERRUPTED)
+            w.set_attr(Root.ERROR, summary.message)
+        w.set_attr(Root.WALL_S, summary.wall_s)
+        w.set_attr(Root.STEPS, summary.steps)
+        w.set_attr(Root.T, summary.t)
         w.close()
 
 

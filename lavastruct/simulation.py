@@ -22,7 +22,7 @@ from .errors import BlowUpError
 from .model import build, kinetic_energy
 from .scene.loader import scene_to_dict
 from .health import Health
-from .io.layout import Diagnostics as D
+from .io.layout import Diagnostics as D, Root
 from .recorder import Recorder
 from .stepper import Stepper
 
@@ -37,7 +37,7 @@ class RunSummary:
     frames: int = 0
     scheme_steps: dict = field(default_factory=dict)
     linear: dict = field(default_factory=dict)
-    status: str = "ok"
+    status: str = Root.STATUS_OK
     message: str = ""
     resumed_from: float | None = None
 
@@ -267,16 +267,16 @@ class Simulation:
                         last_ck_step, last_ck_wall = steps_total, now
             completed = self.stop_signal is None or t >= t_end * (1 - 1e-9)
             if not completed:
-                summary.status = "interrupted"
+                summary.status = Root.STATUS_INTERRUPTED
                 summary.message = f"interrupted by signal {self.stop_signal} at t = {t:.6g} s"
                 if keep and (self.last_checkpoint is None or self.last_checkpoint[2] != self.steps()):
                     rec.checkpoint(counters())
         except BlowUpError as e:
-            summary.status, summary.message = "blow-up", str(e)
-            rec.failed("blow-up", str(e), self.checkpoint_note())
+            summary.status, summary.message = Root.STATUS_BLOW_UP, str(e)
+            rec.failed(Root.STATUS_BLOW_UP, str(e), self.checkpoint_note())
             raise
         except BaseException as e:  # KeyboardInterrupt, an error in a kernel or the writer: never "ok"
-            summary.status = "interrupted" if isinstance(e, KeyboardInterrupt) else "error"
+            summary.status = Root.STATUS_INTERRUPTED if isinstance(e, KeyboardInterrupt) else Root.STATUS_ERROR
             rec.failed(summary.status, f"{type(e).__name__}: {e}")
             raise
         finally:

@@ -107,7 +107,7 @@ class Root:
                    SCENE_SOURCE, DEVICE, DP, H, C0, RHO0, N_FLUID, N_BOUNDARY, EFFECTS, SCHEME, WALL_S, STEPS, T)
     #: values of STATUS: "running" (still running, or killed), "ok", "interrupted" (a signal), "blow-up", "error"
     STATUSES = ("running", "ok", "interrupted", "blow-up", "error")
-    STATUS_RUNNING, STATUS_OK = STATUSES[0], STATUSES[1]
+    STATUS_RUNNING, STATUS_OK, STATUS_INTERRUPTED, STATUS_BLOW_UP, STATUS_ERROR = STATUSES
     STATUS_UNKNOWN = "unknown"             # what a reader reports when the attribute is absent
 
 
