@@ -15,6 +15,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import DEVICE
 
 from lavastruct.motion import quat_matrix, rotation_angle_deg
@@ -130,7 +131,8 @@ def test_still_lava_against_the_wall():
     assert np.all(np.abs(Fx[late, 2]) < 0.05 * ref[1])  # the dry top tile carries nothing
 
 
-def test_surge_on_the_wall_has_no_spurious_spike():
+@pytest.mark.parametrize("hold", ["off", "on"])
+def test_surge_on_the_wall_has_no_spurious_spike(hold):
     """The CPU-sized lava wall impact (scenarios/wall_impact_small.toml, the README's first run: a
     0.25 m lava column onto 2 x 3 tiles) through the impact: the flow moves the tiles, never the
     other way round, so (1) no tile moves faster than twice the fastest fluid particle (a tile's
@@ -140,13 +142,17 @@ def test_surge_on_the_wall_has_no_spurious_spike():
     centred on it (+-10 samples, ~+-70 ms: a physical load rise over a few samples keeps its median
     near itself, an isolated spike does not); samples under 10% of the wall's largest one are the
     noise floor and are not ratio-tested. Before the contact fix the full wall_impact scene had a
-    4.5 kN sample against ~100 N around it, and a dry tile at 25 m/s against ~2 m/s of lava."""
+    4.5 kN sample against ~100 N around it, and a dry tile at 25 m/s against ~2 m/s of lava.
+    Run twice: with the adaptive dt, and with the dt held over each 20-step chunk (solver.dt_hold,
+    what a coupled scene uses on CUDA to be captured in a graph); held, (4) no step of the impact
+    takes a held dt above its own limit (safety 0.9 covers the load rise: measured 0 of 1,860)."""
     import warp as wp
 
     from lavastruct.model import kinetic_energy
 
-    scene = load_scene(ROOT / "scenarios" / "wall_impact_small.toml")
+    scene = load_scene(ROOT / "scenarios" / "wall_impact_small.toml", [f'solver.dt_hold="{hold}"'])
     sim = Simulation(scene, DEVICE)
+    assert sim.stepper.hold == (hold == "on")
     cp, st = sim.coupling, sim.state
     inertia = cp.nm.body_inertia.numpy().astype(np.float64)          # (Nbody,3,3) body frame [kg m^2]
     r_max = np.array([np.linalg.norm(b.half_extents) for b in cp.bodies])
@@ -178,3 +184,4 @@ def test_surge_on_the_wall_has_no_spurious_spike():
     assert np.all(v_tile <= 2.0 * v_fluid)
     assert np.all(ke_b <= ke_f)
     assert np.all(ratio[tested] <= 3.0)
+    assert sim.health.held_over_limit == 0
