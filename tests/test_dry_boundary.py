@@ -3,7 +3,8 @@ support skips its neighbour loops (sph/fluid.py mark_wet; boundary_state and flu
 no-neighbour values directly). The skip must change nothing: on the CPU (one thread, deterministic
 sums) every array after 40 steps is bit-identical to the run with solver.skip_dry_boundary = false,
 for a dynamic-boundary dam break (periodic in y: images), a dummy-boundary lava scene with the Morris
-no-slip mirror, and a wall of Newton tiles; and the skip must actually skip: most of each scene's
+no-slip mirror, a wall of Newton tiles, and the semi-implicit viscous dam break (its implicit wall
+mirror, viscous_implicit.wall_mirror_assemble, skips the dry wall particles too); and the skip must actually skip: most of each scene's
 boundary is dry (the dam break's tank is 6 times as long as its water column)."""
 
 from pathlib import Path
@@ -18,7 +19,7 @@ from lavastruct.simulation import Simulation
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [("dam_break", []),
          ("dam_break", ["solver.boundary_model=\"dummy\"", "solver.noslip=\"adami2012\""]),
-         ("wall_impact_small", [])]
+         ("wall_impact_small", []), ("dam_break_viscous", ["solver.dp=0.04"])]
 
 
 def _state(scene_name, overrides, skip):
@@ -35,7 +36,8 @@ def _state(scene_name, overrides, skip):
     return out, float(np.mean(wet == 0)), sim.time()
 
 
-@pytest.mark.parametrize("scene_name,overrides", CASES, ids=["dam_break", "dam_break_dummy_adami", "wall_impact_small"])
+@pytest.mark.parametrize("scene_name,overrides", CASES, ids=["dam_break", "dam_break_dummy_adami", "wall_impact_small",
+                                                                      "dam_break_viscous_semi_implicit"])
 def test_skipping_dry_boundary_changes_nothing(scene_name, overrides):
     on, dry, t = _state(scene_name, overrides, "true")
     off, dry_off, _ = _state(scene_name, overrides, "false")

@@ -178,7 +178,7 @@ class SemiImplicitSolver(_Base):
 
     def __init__(self, model, state, extensions=()):
         super().__init__(model, state, extensions)
-        self.linear = ViscousSolver(model, state.active, model.scene.solver.linear)
+        self.linear = ViscousSolver(model, state.active, model.scene.solver.linear, wet=self.wet)
         self.v_new = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.rhs = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.viscous = model.plan.has("viscosity.morris1997")

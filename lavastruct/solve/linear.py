@@ -46,11 +46,14 @@ class ViscousSolver:
     ``solve`` only launches kernels.
     """
 
-    def __init__(self, model, active, cfg):
+    def __init__(self, model, active, cfg, wet=None):
         dev = model.device
         n = model.n
         self.model = model
         self.active = active
+        #: int32 (N,) 1 for a particle with fluid within its support at the solve's stage (solver's
+        #: fluid.mark_wet); dry wall particles skip the mirror's neighbour loop. None: all wet
+        self.wet = wet if wet is not None else wp.ones(model.n, dtype=wp.int32, device=dev)
         self.operator = cfg.operator
         if cfg.preset == "custom":
             self.tol, self.stagnation = cfg.tolerance, False
@@ -130,7 +133,8 @@ class ViscousSolver:
         if self.implicit_walls:
             wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev,
                       inputs=[grid.id, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
-                              self.k_b], outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow])
+                              self.k_b], outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow,
+                                                  self.wet])
             v_known = self.known
         wp.launch(K.assemble_viscous, dim=m.n, device=dev,
                   inputs=[grid.id, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,

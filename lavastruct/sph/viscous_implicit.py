@@ -137,16 +137,22 @@ def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
                          active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
                          wall_nd: wp.array(dtype=wp.vec4), noslip: int, k_b: int, bcols: wp.array(dtype=wp.int32),
                          bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
-                         known: wp.array(dtype=wp.vec3), overflow: wp.array(dtype=wp.int32)):
+                         known: wp.array(dtype=wp.vec3), overflow: wp.array(dtype=wp.int32),
+                         wet: wp.array(dtype=wp.int32)):
     """Implicit no-slip walls: wall particle b's velocity is v_b = known_b - s_b(u) with
     s_b = sum_f w_bf u_f over fluid neighbours, w_bf = r_b W_bf / sum W, known_b = (1 + r_b) v_wall;
     r_b = 1 (Adami et al. 2012, eq. 23) or d_b / d~ capped at 4 (Morris et al. 1997, mirror),
     the same weights and ratio (kernels.mirror_ratio) as ``fluid.boundary_state``. Makes the operator
-    non-symmetric (BiCGSTAB)."""
+    non-symmetric (BiCGSTAB). A dry wall particle (``wet`` 0: no fluid within the support, fluid.mark_wet
+    of the same stage) takes the no-neighbour values directly: no entry, known_b = v_wall."""
     tid = wp.tid()
     b = wp.hash_grid_point_id(grid, tid)
     if kind[b] == FLUID:
         bcount[b] = 0
+        return
+    if wet[b] == 0:
+        bcount[b] = 0
+        known[b] = v_wall[b]
         return
     xb = x[b]
     nd = wall_nd[b]
