@@ -1,11 +1,13 @@
 """Cost that follows the wetted work (issue 12): a boundary particle with no fluid within its kernel
-support skips its neighbour loops (sph/fluid.py mark_wet; boundary_state and fluid_rates take the
-no-neighbour values directly). The skip must change nothing: on the CPU (one thread, deterministic
-sums) every array after 40 steps is bit-identical to the run with solver.skip_dry_boundary = false,
-for a dynamic-boundary dam break (periodic in y: images), a dummy-boundary lava scene with the Morris
-no-slip mirror, a wall of Newton tiles, and the semi-implicit viscous dam break (its implicit wall
-mirror, viscous_implicit.wall_mirror_assemble, skips the dry wall particles too); and the skip must actually skip: most of each scene's
-boundary is dry (the dam break's tank is 6 times as long as its water column)."""
+support skips its neighbour loops (sph/fluid.py mark_wet; boundary_state, fluid_rates, the implicit
+wall mirror viscous_implicit.wall_mirror_assemble and the thermal mirror heat_wall_temperature take
+the no-neighbour values directly). The skip must change nothing: on the CPU (one thread,
+deterministic sums) every array after 40 steps (the lava fields included) is bit-identical to the
+run with solver.skip_dry_boundary = false, for a dynamic-boundary dam break (periodic in y: images),
+the same with dummy particles and Adami no-slip, a wall of Newton tiles, the semi-implicit viscous
+dam break (implicit wall mirror) and the lava crucible (fixed-temperature solids); and the skip must
+actually skip: most of each scene's boundary is dry (the dam break's tank is 6 times as long as its
+water column)."""
 
 from pathlib import Path
 
@@ -19,7 +21,8 @@ from lavastruct.simulation import Simulation
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [("dam_break", []),
          ("dam_break", ["solver.boundary_model=\"dummy\"", "solver.noslip=\"adami2012\""]),
-         ("wall_impact_small", []), ("dam_break_viscous", ["solver.dp=0.04"])]
+         ("wall_impact_small", []), ("dam_break_viscous", ["solver.dp=0.04"]),
+         ("crucible_incline", ["solver.dp=0.04"])]
 
 
 def _state(scene_name, overrides, skip):
@@ -29,6 +32,7 @@ def _state(scene_name, overrides, skip):
     st = sim.state
     solver = sim.solvers[sim.scheme]
     out = {k: getattr(st, k).numpy().copy() for k in ("x", "v", "rho", "p", "a", "drho", "xh", "vh", "rhoh", "ph")}
+    out.update({k: a.numpy().copy() for k, a in st.extra.items()})  # T, T_half, dTdt, ... of the lava effects
     if sim.coupling is not None:
         out["body_force"] = sim.coupling.body_force.numpy().copy()
         out["body_q"] = sim.coupling.s0.body_q.numpy().copy()
@@ -37,7 +41,8 @@ def _state(scene_name, overrides, skip):
 
 
 @pytest.mark.parametrize("scene_name,overrides", CASES, ids=["dam_break", "dam_break_dummy_adami", "wall_impact_small",
-                                                                      "dam_break_viscous_semi_implicit"])
+                                                                      "dam_break_viscous_semi_implicit",
+                                                                      "crucible_lava"])
 def test_skipping_dry_boundary_changes_nothing(scene_name, overrides):
     on, dry, t = _state(scene_name, overrides, "true")
     off, dry_off, _ = _state(scene_name, overrides, "false")

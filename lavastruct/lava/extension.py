@@ -96,8 +96,8 @@ class HeatExtension(Extension):
         T = st.extra["T"] if stage == 0 else st.extra["T_half"]
         if self.conduction:
             wp.launch(cond.heat_wall_temperature, dim=m.n, device=m.device,
-                      inputs=[solver.grid.id, m.params, x, m.kind, st.active, self.mode, m.wall_nd, self.T_fixed],
-                      outputs=[T])
+                      inputs=[solver.grid.id, m.params, x, m.kind, st.active, self.mode, m.wall_nd, self.T_fixed,
+                              solver.wet], outputs=[T])
             wp.launch(cond.heat_conduction_cleary_monaghan1999, dim=m.n, device=m.device,
                       inputs=[solver.grid.id, m.params, x, rho, m.mass, m.kind, st.active, self.mode, T, self.k,
                               self.rhoc, h.cp, self.vol_solid, 1 if stage == 0 else 0],

@@ -91,7 +91,7 @@ def heat_conduction_cleary_monaghan1999(grid: wp.uint64, P: SphParams, x: wp.arr
 def heat_wall_temperature(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
                           active: wp.array(dtype=wp.int32), mode: wp.array(dtype=wp.int32),
                           wall_nd: wp.array(dtype=wp.vec4), T_fixed: wp.array(dtype=float),
-                          T: wp.array(dtype=float)):
+                          wet: wp.array(dtype=wp.int32), T: wp.array(dtype=float)):
     """Temperature a fixed-temperature solid particle i shows the fluid (Dirichlet T = T_w on the
     solid surface): the fluid temperature mirrored through the surface, as Morris, Fox & Zhu
     (1997, sec. 3) do for the no-slip velocity,
@@ -100,10 +100,14 @@ def heat_wall_temperature(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.ve
     capped at 4). Without this, solid particles all at T_w put the effective surface half a
     spacing inside the solid (measured: the half-space profile lags the erf solution by
     dp/2, 18% of T0 - Ts at 2.5 s in tests/test_lava_heat.py). T_i = T_w with no fluid nearby.
-    Writes only fixed-solid entries, reads only fluid ones."""
+    Writes only fixed-solid entries, reads only fluid ones. A dry particle (``wet`` 0: no fluid within
+    the support, fluid.mark_wet of the same stage) takes T_w directly, without its neighbour loop."""
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
     if mode[i] != MODE_FIXED:
+        return
+    if wet[i] == 0:
+        T[i] = T_fixed[i]
         return
     xi = x[i]
     nd = wall_nd[i]
