@@ -116,7 +116,8 @@ EFFECTS: tuple[Effect, ...] = (
            active=lambda sc: bool(getattr(sc, "body", None))),
     # lava physics (lavastruct/lava/): temperature, heat transfer, temperature- and strain-rate-dependent viscosity
     Effect("heat.temperature", "GPUSPH predictor-corrector applied to T (Zago et al. 2018)", ("dTdt",), ("T",),
-           ("heat_predict", "heat_correct"),
+           lambda sc: ("heat_predict", "heat_correct") if sc.heat.conduction != "none" or sc.heat.cooling != "none"
+           else (),
            (FieldSpec("T", "float32", "K", "(N,)", "temperature (fluid and boundary particles)"),
             FieldSpec("T_half", "float32", "K", "(N,)", "temperature at the half step n*"),
             FieldSpec("dTdt", "float32", "K/s", "(N,)", "temperature rate")),
@@ -287,7 +288,7 @@ def _coupling_kernels(scene) -> tuple[str, ...]:
     out += ("body_reduce", "body_apply", "body_record")
     if any(b.mode != "free" for b in scene.body):  # a tile (build/bodies.py: kind "tile" unless free)
         out += ("wall_record",)
-    return out + ("newton:*", "body_copy_state", "body_status")
+    return out + ("body_copy_state", "newton:*", "body_keep_if_frozen", "body_status")
 
 
 def _probe_kernels(scene) -> tuple[str, ...]:

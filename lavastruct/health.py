@@ -43,6 +43,8 @@ class Health:
                         "the next chunks hold %.3g x the limit", h[6], self.stepper.held, ratio, self.stepper.safety)
             log_[5] = 1.0
             st.dt_log.assign(log_)
+        elif self.stepper.hold:
+            self.stepper.recover_safety()
         if n_nan or n_fast or h[3]:
             raise BlowUpError(self.diagnosis(n_nan, n_fast, h[3], log_))
 

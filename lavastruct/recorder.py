@@ -88,7 +88,9 @@ class Recorder:
         if sim.probes is not None:
             arrays["probes_next_t"] = sim.probes.next_t.numpy()
         run = dict(run, scheme=sim.scheme, steps_by_scheme=sim.steps_by_scheme, run_id=w.run_id,
-                   writer=w.lengths())
+                   writer=w.lengths(),
+                   dt_hold=dict(safety=sim.stepper.safety, held_over_limit=sim.health.held_over_limit,
+                                worst_ratio=sim.health.worst_hold_ratio))
         t, step = run["t"], sim.steps()
         write_checkpoint(w.dir / "checkpoint.h5", st, t, step, run["dt"],
                          sim.coupling.checkpoint_arrays() if sim.coupling is not None else None,

@@ -197,6 +197,11 @@ class Simulation:
         self.scheme = run["scheme"] if run["scheme"] in self.solvers else self.scheme
         self.steps_by_scheme.update({k: int(v) for k, v in run["steps_by_scheme"].items() if k in self.solvers})
         self.last_checkpoint = (path, run["t"], int(ck["step"]))
+        hold = run.get("dt_hold")  # absent in checkpoints written before the held dt
+        if hold:
+            self.stepper.safety = float(hold["safety"])
+            self.health.held_over_limit = int(hold["held_over_limit"])
+            self.health.worst_hold_ratio = float(hold["worst_ratio"])
         self._resume = run
         return run
 

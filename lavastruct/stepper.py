@@ -75,9 +75,23 @@ class Stepper:
         if int(self.state.step.numpy()[0]) == 0:
             self._set_held(0.0)  # no limit known yet: the first step is adaptive (and uncaptured)
             return None
-        k, dt = self.held_dt(float(self.state.dt_log.numpy()[0]))
+        k, dt = self.held_dt(self.limit())
         self._set_held(dt)
         return k
+
+    def limit(self) -> float:
+        """[s] The last step's dt limit for the scheme about to run (host read, at a sync): acceleration,
+        sound and dt_max, the viscous limit for the explicit scheme with viscosity, the thermal one where
+        it applies (sph/fluid.py compute_dt; dt_log holds every limit, so a scheme switch of ``auto``
+        holds the new scheme's limit, not the one the previous scheme used)."""
+        lg = self.state.dt_log.numpy()
+        solver = self.solvers[self.scheme]
+        d = min(float(lg[1]), float(lg[2]), float(self.model.scene.solver.dt_max))
+        if self.scheme == "explicit" and getattr(solver, "viscous", 0):
+            d = min(d, float(lg[3]))
+        if solver.use_thermal:
+            d = min(d, float(lg[4]))
+        return d
 
     def _set_held(self, dt: float):
         self.held = dt
@@ -127,6 +141,11 @@ class Stepper:
         """A held dt exceeded a step's limit (smallest limit / held = ``ratio``): the next chunks hold
         min(0.8, ratio) x the current safety (at least 0.25)."""
         self.safety = max(0.25, self.safety * min(0.8, float(ratio) if np.isfinite(ratio) else 0.8))
+
+    def recover_safety(self):
+        """A chunk without a held step above its limit: the safety factor creeps back (x 1.05 per chunk)
+        towards solver.dt_hold_safety, so one transient does not slow the rest of the run."""
+        self.safety = min(float(self.model.scene.solver.dt_hold_safety), self.safety * 1.05)
 
 
 __all__ = ["Stepper", "LADDER"]

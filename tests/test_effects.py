@@ -114,4 +114,5 @@ def test_thermal_scene_allocates_and_launches_heat(monkeypatch):
     _, state, names = launched_kernels(scene, monkeypatch)
     assert "T" in state.fields() and "rheology_vft" in names
     assert not any("heat" in n for n in names), names
+    assert not any("heat" in k for k in plan_effects(scene).kernels)  # and validate says so
     assert "lavastruct.lava" in sys.modules

@@ -138,3 +138,41 @@ def test_a_held_dt_above_the_limit_is_counted_and_lowers_the_next_chunk():
     assert sim.stepper.safety == pytest.approx(safety0 * 0.8)
     k, dt = sim.stepper.held_dt(limit)
     assert dt <= sim.stepper.safety * limit * (1 + 1e-9) and dt > sim.stepper.safety * limit * 2 ** (-1 / 16)
+
+
+def test_a_scheme_switch_holds_the_new_schemes_limit():
+    """solver.scheme = "auto" with a held dt: after semi-implicit chunks (whose dt ignores the viscous
+    limit) an explicit chunk holds below the explicit limit, viscous one included (stepper.limit):
+    no step of it exceeds its limit. Poiseuille at nu = 1e-6 m^2/s... made viscous enough (nu = 1e-4)
+    that the viscous limit is the smallest."""
+    sim = _sim("poiseuille", ['solver.scheme="auto"', 'solver.dt_hold="on"', "material.viscosity.nu=1e-4"])
+    sim.scheme = "semi_implicit"
+    sim.advance(3)
+    sim.check_health()
+    lg = sim.state.dt_log.numpy()
+    assert lg[3] < min(lg[1], lg[2])  # the viscous limit is the one the switch must respect
+    sim.scheme = "explicit"
+    sim.advance(5)
+    sim.check_health()
+    lg = sim.state.dt_log.numpy()
+    assert sim.health.held_over_limit == 0
+    assert sim.stepper.held <= sim.stepper.safety * float(lg[3]) * (1 + 1e-6)
+
+
+def test_a_frozen_step_leaves_the_bodies_in_place():
+    """A step whose dt collapses below solver.dt_min is frozen (compute_dt: dt = 0, t and the step
+    counter stay); in hold mode Newton is still stepped with the host's held dt, but the bodies must not
+    move (coupling/kernels.py body_copy_state), and the next sync reports the blow-up."""
+    from lavastruct.errors import BlowUpError
+
+    sim = _sim("wall_impact_small", ['solver.dt_hold="on"'])
+    sim.advance(3)
+    q0, qd0 = sim.coupling.s0.body_q.numpy().copy(), sim.coupling.s0.body_qd.numpy().copy()
+    t0, step0 = sim.time(), sim.steps()
+    sim.scene.solver.dt_min = 1.0  # every limit is below 1 s: the next steps freeze
+    sim.advance(2)
+    assert sim.time() == t0 and sim.steps() == step0
+    assert np.array_equal(sim.coupling.s0.body_q.numpy(), q0)
+    assert np.array_equal(sim.coupling.s0.body_qd.numpy(), qd0)
+    with pytest.raises(BlowUpError, match="collapsed"):
+        sim.check_health()

@@ -213,6 +213,20 @@ def body_copy_state(src_q: wp.array(dtype=wp.transform), src_qd: wp.array(dtype=
 
 
 @wp.kernel
+def body_keep_if_frozen(dt: wp.array(dtype=float), saved_q: wp.array(dtype=wp.transform),
+                        saved_qd: wp.array(dtype=wp.spatial_vector), q: wp.array(dtype=wp.transform),
+                        qd: wp.array(dtype=wp.spatial_vector)):
+    """A frozen step (dt = 0: the time step collapsed below solver.dt_min, sph/fluid.py compute_dt)
+    puts the bodies back where the step started: the rigid solver was stepped with the host's held
+    dt all the same (lavastruct/stepper.py), and a frozen step must leave the last healthy state."""
+    k = wp.tid()
+    if dt[0] > 0.0:
+        return
+    q[k] = saved_q[k]
+    qd[k] = saved_qd[k]
+
+
+@wp.kernel
 def body_status(body_q: wp.array(dtype=wp.transform), body_com: wp.array(dtype=wp.vec3),
                 com0: wp.array(dtype=wp.vec3), quat0: wp.array(dtype=wp.quat), up: wp.vec3, slide: float,
                 lift: float, cos_topple: float, released: wp.array(dtype=wp.int32),

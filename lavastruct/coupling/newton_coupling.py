@@ -153,6 +153,8 @@ class NewtonCoupling(Extension):
         self.released = wp.zeros(nb, dtype=wp.int32, device=dev)
         self.status = wp.zeros(nb, dtype=wp.int32, device=dev)
         self.half_pose = wp.zeros(nb, dtype=wp.transform, device=dev)
+        self.saved_q = wp.zeros(nb, dtype=wp.transform, device=dev)     # pose at the start of the step
+        self.saved_qd = wp.zeros(nb, dtype=wp.spatial_vector, device=dev)
         self._sb = wp.zeros(model.n if model.scene.solver.scheme != "explicit" else 1, dtype=wp.vec3, device=dev)
         g = np.asarray(scene.gravity, float)
         up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
@@ -323,18 +325,24 @@ class NewtonCoupling(Extension):
 
     def advance_bodies(self, dt: float):
         """Newton advances the bodies by dt [s] in ``substeps`` XPBD substeps (collisions redetected each
-        substep) under the wrench last written to body_f. A frozen step (dt = 0: the time step collapsed
-        below solver.dt_min, sph/fluid.py compute_dt) leaves the bodies where they are."""
+        substep) under the wrench last written to body_f. A frozen step (state.dt = 0: the time step
+        collapsed below solver.dt_min, sph/fluid.py compute_dt) leaves the bodies where they are: dt = 0
+        from the host returns at once; with a held host dt Newton is stepped, and body_keep_if_frozen puts
+        the bodies back where the step started."""
         if not dt > 0.0:
             return
         dev = self.model.device
         h = dt / self.substeps
+        wp.launch(K.body_copy_state, dim=self.nb, device=dev, inputs=[self.s0.body_q, self.s0.body_qd],
+                  outputs=[self.saved_q, self.saved_qd])  # where the step starts (body_keep_if_frozen)
         for _ in range(self.substeps):
             if self.collide:
                 self.pipeline.collide(self.s0, self.contacts)
             self.solver.step(self.s0, self.s1, None, self.contacts, h)
             wp.launch(K.body_copy_state, dim=self.nb, device=dev, inputs=[self.s1.body_q, self.s1.body_qd],
                       outputs=[self.s0.body_q, self.s0.body_qd])
+        wp.launch(K.body_keep_if_frozen, dim=self.nb, device=dev,
+                  inputs=[self.state.dt, self.saved_q, self.saved_qd], outputs=[self.s0.body_q, self.s0.body_qd])
 
     # -- host side (syncs, output) ---------------------------------------------------------
     def poses(self) -> np.ndarray:

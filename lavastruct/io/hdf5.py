@@ -177,9 +177,18 @@ class RunWriter:
         return self.n_frames - 1
 
     def append_diagnostics(self, row: dict):
+        """One row per host sync (or per solve: Diagnostics.SOLVE_*). A per-sync series that first appears
+        in a later row (a run resumed from a file written before the series existed) is filled with NaN
+        up to that row, so every per-sync series stays aligned with /diagnostics/t by index."""
+        per_solve = (Diagnostics.SOLVE_ITERATIONS, Diagnostics.SOLVE_RESIDUAL)
         for k, v in row.items():
             if k not in self.diag:
                 _series(self.diag, k, (), Diagnostics.DTYPE, 256)
+                t = self.diag.get(Diagnostics.T)
+                if k not in per_solve and k != Diagnostics.T and t is not None and t.shape[0] > 1:
+                    d = self.diag[k]
+                    d.resize((t.shape[0] - 1,))  # this row's t is already appended (t comes first in a row)
+                    d[...] = np.nan
             _append(self.diag[k], float(v))
 
     def write_bodies(self, coupling):
