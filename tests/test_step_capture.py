@@ -143,8 +143,8 @@ def test_a_held_dt_above_the_limit_is_counted_and_lowers_the_next_chunk():
 def test_a_scheme_switch_holds_the_new_schemes_limit():
     """solver.scheme = "auto" with a held dt: after semi-implicit chunks (whose dt ignores the viscous
     limit) an explicit chunk holds below the explicit limit, viscous one included (stepper.limit):
-    no step of it exceeds its limit. Poiseuille at nu = 1e-6 m^2/s... made viscous enough (nu = 1e-4)
-    that the viscous limit is the smallest."""
+    no step of it exceeds its limit. The Poiseuille channel with nu = 1e-4 m^2/s, so that the viscous
+    limit is the smallest one (asserted)."""
     sim = _sim("poiseuille", ['solver.scheme="auto"', 'solver.dt_hold="on"', "material.viscosity.nu=1e-4"])
     sim.scheme = "semi_implicit"
     sim.advance(3)
