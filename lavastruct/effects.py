@@ -262,12 +262,23 @@ def _has_boundary(scene) -> bool:
     return bool(scene.boundary) or bool(getattr(scene, "body", None)) or bool(getattr(scene, "solid", None))
 
 
+def skips_dry_boundary(scene) -> bool:
+    """Dry boundary particles skip their neighbour loops (mark_wet each stage; solve/integrators.py)."""
+    return bool(scene.solver.skip_dry_boundary) and _has_boundary(scene)
+
+
+def boundary_pass(scene) -> bool:
+    """boundary_state runs: dummy pressure, a no-slip rule, or bodies (their particles take the dummy
+    pressure; solve/integrators.py)."""
+    s = scene.solver
+    return s.boundary_model == "dummy" or s.noslip != "none" or bool(getattr(scene, "body", None))
+
+
 def _mark_wet(scene) -> tuple[str, ...]:
-    """mark_wet runs when dry boundary particles skip their neighbour loops (solve/integrators.py)."""
-    return ("mark_wet",) if scene.solver.skip_dry_boundary and _has_boundary(scene) else ()
+    return ("mark_wet",) if skips_dry_boundary(scene) else ()
 
 
-def _implicit_walls(scene) -> bool:
+def implicit_walls(scene) -> bool:
     """solve/linear.py ViscousSolver: wall velocities mirrored as functions of the unknowns."""
     lin, s = scene.solver.linear, scene.solver
     return bool(lin.implicit_walls and s.noslip != "none" and lin.operator == "assembled" and _has_boundary(scene))
@@ -276,15 +287,15 @@ def _implicit_walls(scene) -> bool:
 def _implicit_kernels(scene) -> tuple[str, ...]:
     lin = scene.solver.linear
     out = ("assemble_viscous", "apply_assembled" if lin.operator == "assembled" else "apply_matrix_free")
-    if _implicit_walls(scene):
+    if implicit_walls(scene):
         return out + ("wall_mirror_assemble", "wall_mirror_apply", "bicg_*", "cg_record")
     return out + ("cg_*",)
 
 
 def _coupling_kernels(scene) -> tuple[str, ...]:
-    out = ("body_place", "body_half_pose", "body_loads")
+    out = ("body_place", "body_half_pose") + (("boundary_state",) if boundary_pass(scene) else ()) + ("body_loads",)
     if "semi_implicit" in _schemes(scene) and "viscosity.morris1997" not in scene.effects_disable:
-        out += ("body_viscous_implicit",) + (("wall_mirror_apply",) if _implicit_walls(scene) else ())
+        out += ("body_viscous_implicit",) + (("wall_mirror_apply",) if implicit_walls(scene) else ())
     out += ("body_reduce", "body_apply", "body_record")
     if any(b.mode != "free" for b in scene.body):  # a tile (build/bodies.py: kind "tile" unless free)
         out += ("wall_record",)

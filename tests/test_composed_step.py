@@ -59,7 +59,19 @@ def test_validate_lists_the_kernels_the_step_launches(name):
     print(f"{name}: {len(got)} kernels launched, {len(declared)} declared")
     assert not undeclared, f"{name}: launched but not declared by an active effect: {undeclared}"
     assert not unlaunched, f"{name}: declared but never launched in 3 steps: {unlaunched}"
-    assert sim.model.plan.missing_reads() == []  # every field an effect reads is provided
+
+
+def test_a_plan_that_reads_a_field_nobody_provides_is_refused():
+    """The effects' reads are checked: dropping heat.temperature (which owns T) from a lava plan leaves
+    conduction and the VFT law reading T that nobody provides; plan_effects refuses such a plan."""
+    from lavastruct.effects import EffectPlan, plan_effects
+
+    scene = load_scene(ROOT / "scenarios" / "crucible_incline.toml", COARSE["crucible_incline"])
+    plan = plan_effects(scene)
+    assert plan.missing_reads() == []
+    broken = EffectPlan([e for e in plan.effects if e.name != "heat.temperature"], scene)
+    missing = broken.missing_reads()
+    assert ("heat.conduction_cleary_monaghan1999", "T") in missing and ("rheology.vft", "T") in missing
 
 
 def test_validate_prints_the_plan_kernels():

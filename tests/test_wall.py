@@ -184,4 +184,5 @@ def test_surge_on_the_wall_has_no_spurious_spike(hold):
     assert np.all(v_tile <= 2.0 * v_fluid)
     assert np.all(ke_b <= ke_f)
     assert np.all(ratio[tested] <= 3.0)
+    assert (sim.stepper.held > 0) == (hold == "on")  # the held run did hold a dt
     assert sim.health.held_over_limit == 0

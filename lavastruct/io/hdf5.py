@@ -19,8 +19,6 @@ from ..errors import SceneError
 from .layout import (FORMAT, FORMAT_VERSION, RESOLVED_SCENE_FILE, RESULT_FILE, XDMF_FILE, Bodies, BodiesWall,
                      Boundary, Checkpoint, Diagnostics, Frames, Probes, Root, frame_key, probe_series)
 
-#: /bodies_wall series: the key of each in NewtonCoupling.sync_rows
-_WALL_ROW_KEYS = BodiesWall.ROW_KEYS
 
 
 def _series(group, name: str, tail: tuple, dtype: str, chunk: int):
@@ -237,7 +235,7 @@ class RunWriter:
         if getattr(self, "_wall", False):
             w = self.f[BodiesWall.GROUP]
             for s in BodiesWall.SERIES:
-                key = _WALL_ROW_KEYS[s]
+                key = BodiesWall.ROW_KEYS[s]
                 _append(w[s], rows[key][0] if key == Bodies.T else rows[key])
 
     def write_probes(self, sampler):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..effects import boundary_pass, skips_dry_boundary
 from ..sph import fluid as F
 from .linear import ViscousSolver
 
@@ -67,11 +68,11 @@ class _Base:
         self.dummy = model.dynamic_boundary == 0
         self.noslip = {"none": F.NOSLIP_NONE, "adami2012": F.NOSLIP_ADAMI, "morris1997": F.NOSLIP_MORRIS}[s.noslip]
         # bodies always need the pass: their particles take the dummy pressure (fluid.boundary_state)
-        self.boundary_pass = self.dummy or s.noslip != "none" or model.n_body_particles > 0
+        self.boundary_pass = boundary_pass(model.scene)
         self.use_thermal = 1 if any(e.uses_thermal_dt for e in self.extensions) else 0
         # wet int32 (N,): 1 for a boundary particle with fluid within the support (fluid.mark_wet, every stage);
         # with solver.skip_dry_boundary = false every particle stays wet (no skipping)
-        self.skip_dry = bool(s.skip_dry_boundary) and model.n > model.n_fluid
+        self.skip_dry = skips_dry_boundary(model.scene)
         self.wet = wp.ones(model.n, dtype=wp.int32, device=model.device)
 
     def stage_arrays(self, stage: int):

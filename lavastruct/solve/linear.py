@@ -13,6 +13,7 @@ import math
 import numpy as np
 import warp as wp
 
+from ..effects import implicit_walls
 from ..sph import viscous_implicit as K
 
 EPS32 = float(np.finfo(np.float32).eps)
@@ -61,8 +62,7 @@ class ViscousSolver:
             self.tol, self.stagnation = PRESETS[cfg.preset]
         self.max_iter = cfg.max_iterations
         noslip = model.scene.solver.noslip
-        self.implicit_walls = bool(cfg.implicit_walls and noslip != "none" and self.operator == "assembled"
-                                   and model.n_boundary > 0)
+        self.implicit_walls = implicit_walls(model.scene)  # the effect table's rule (lavastruct/effects.py)
         self.method = "bicgstab" if self.implicit_walls else "cg"
         self.noslip_code = {"none": 0, "adami2012": 1, "morris1997": 2}[noslip]
         slots = neighbour_slots(model.h / model.dp)
