@@ -48,18 +48,24 @@ METRIC_DEFINITIONS = {
 }
 
 
-def commit() -> str:
-    """Short hash of HEAD, with "-dirty" when tracked files differ; "unknown" without git."""
+def commit(root=None) -> str:
+    """Short hash of HEAD of the source tree ``root`` (default this one), with "-dirty" when tracked files
+    differ; without git, the first line of root/COMMIT (written where a tree is exported with git archive);
+    else "unknown"."""
+    root = Path(root) if root is not None else ROOT
     try:
-        h = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+        h = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
                            text=True).stdout.strip()
-        if not h:
-            return "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                               capture_output=True, text=True).stdout.strip()
-        return h + ("-dirty" if dirty else "")
+        if h and (root / ".git").exists():
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                   capture_output=True, text=True).stdout.strip()
+            return h + ("-dirty" if dirty else "")
     except OSError:
-        return "unknown"
+        pass
+    f = root / "COMMIT"
+    if f.is_file():
+        return f.read_text().split("\n")[0].strip() or "unknown"
+    return "unknown"
 
 
 def utc_now() -> str:
@@ -245,7 +251,7 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
                sim_s_per_wall_s=simulated / wall, wall_s_per_sim_s=wall / simulated if simulated > 0 else None,
                build_s=build_s, warmup_s=warm_s, warmup_steps=warmup, c0=m.c0,
                dt_limits=dict(zip(("dt", "acceleration", "sound", "viscous", "thermal"),
-                                  map(float, sim.state.dt_log.numpy()))),
+                                  map(float, sim.work.dt_log.numpy()))),
                kinetic_energy_J=kinetic_energy(m, sim.state))
     if lin:
         solves = lin["solves"] - lin0.get("solves", 0)

@@ -68,7 +68,7 @@ def run(v, device):
     err = float(np.sqrt(np.mean((u - poiseuille_series(z, sim.time(), L, NU, F)) ** 2)) / VMAX)
     ls = sim.linear_stats()
     return dict(variant=v["name"], scheme=v["scheme"], particles=sim.model.n, steps=n + 1, dt_s=sim.dt(),
-                dt_over_viscous_limit=sim.dt() / float(sim.state.dt_log.numpy()[3]), l2_error=err,
+                dt_over_viscous_limit=sim.dt() / float(sim.work.dt_log.numpy()[3]), l2_error=err,
                 wall_s=wall, ms_per_step=1e3 * wall / max(n, 1), wall_s_per_sim_s=wall / (sim.time() - 0.0),
                 iterations_per_step=(ls["iterations"] / (n + 1)) if ls else 0.0)
 

@@ -6,7 +6,10 @@
 # drag = fixed sphere in a periodic array vs resolution, stokes = the settling tube, wall = the wall impact at
 # dp 0.01 and 0.005 (issue 11), spheric = SPHERIC Test 2 at three resolutions (issue 11), cap = the crucible with
 # the lava at the cap (issue 12), coupled = wall_impact free / fixed / adaptive dt (issue 12), profile = per-kernel
-# GPU time (issue 12), issue12 = wall + coupled + profile. A short call:
+# GPU time (issue 12), issue12 = wall + coupled + profile, issue15 = before/after of a change on the crucible at
+# the cap and on wall_impact (a baseline source tree in $BASE_TREE, default .base: `git archive REV | tar x -C .base`
+# and `echo REV > .base/COMMIT`, carried with the call), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028
+# (MIPPS, ms/step vs particles; issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -31,7 +34,7 @@ if [ "$part" = cap ] || [ "$part" = wall+cap ] || [ "$part" = all ]; then
       --variants explicit semi_implicit --out "$OUT" --tag cap_dp$dp 2>&1 | grep -v "^Warp\|^Module" | tail -6
   done
 fi
-if [ "$part" = coupled ] || [ "$part" = issue12 ] || [ "$part" = all ]; then
+if [ "$part" = coupled ] || [ "$part" = issue12 ] || [ "$part" = issue15+coupled ] || [ "$part" = all ]; then
   # issue 12: the coupled step captured with a held dt; the coupling's share = 1 - fixed / free at dp 0.005
   fixed=""; for k in 0 1 2 3 4 5 6 7 8; do fixed="$fixed --set body.$k.mode=\"fixed\""; done
   timeout ${COUPLED_TIMEOUT:-150} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp ${COUPLED_DP:-0.005} \
@@ -47,6 +50,26 @@ if [ "$part" = profile ] || [ "$part" = issue12 ] || [ "$part" = all ]; then
   timeout ${PROFILE_TIMEOUT:-90} python3 benchmarks/profile_step.py scenarios/wall_impact.toml --device cuda:0 --dp 0.005 \
     --set 'solver.dt_hold="on"' --steps 5 --warmup 3 --out "$OUT/profile_wall_impact.json" 2>&1 \
     | grep -v "^Warp\|^Module" | head -30
+fi
+if [ "$part" = issue15 ] || [ "$part" = issue15+coupled ]; then
+  # issue 15: ms/step before (the baseline tree) and after (this tree), same machine, same call, ratios in the JSON
+  base=${BASE_TREE:-.base}
+  timeout ${I15_CAP_TIMEOUT:-260} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
+    --set fluid.0.temperature=1100 --steps ${I15_CAP_STEPS:-60} --warmup 3 --timeout 120 \
+    --variant before_si=semi_implicit --tree "$base" --variant after_si=semi_implicit \
+    --variant before_ex=explicit --tree "$base" --variant after_ex=explicit \
+    --out "$OUT/run_crucible_cap_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -8
+  timeout ${I15_WALL_TIMEOUT:-200} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
+    --steps ${I15_WALL_STEPS:-300} --warmup 5 --timeout 95 --variant before=explicit --tree "$base" \
+    --variant after=explicit --out "$OUT/run_wall_impact_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -6
+fi
+if [ "$part" = scale ]; then
+  # issue 12: explicit throughput and ms/step against particle count (the crucible at the cap, 100k to 2.8M)
+  for dp in ${SCALE_DP:-0.008 0.004 0.0028}; do
+    timeout ${SCALE_TIMEOUT:-170} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp $dp \
+      --set fluid.0.temperature=1100 --steps ${SCALE_STEPS:-100} --warmup 3 --variant explicit \
+      --out "$OUT/run_crucible_scale_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -3
+  done
 fi
 if [ "$part" = lava ] || [ "$part" = all ]; then
   timeout 200 python3 benchmarks/explicit_vs_semi_implicit.py scenarios/crucible_incline.toml --device cuda:0 \

@@ -16,6 +16,11 @@ Timed window: ``--steps N`` steps, or with ``--steps 0`` at least ``--sim-time T
 ``--warmup`` steps (JIT compile, CUDA graph capture), in chunks of ``--chunk`` steps with a device sync only
 at chunk ends; a variant stops early past ``--max-wall`` timed seconds (stopped_by = "max_wall").
 
+Before/after a change in one invocation: ``--tree DIR`` after a --variant runs that variant with the source
+tree DIR (its own benchmarks/run.py and lavastruct package, e.g. ``git worktree add /tmp/before REV``, or
+``git archive REV | tar x -C DIR``), so a baseline and the working tree are timed on the same machine in the
+same call; the row records the tree and its commit.
+
 Each variant runs in its own Python process (default; ``--no-isolate`` runs them in this one), so the peak
 GPU memory (Warp's mempool high-water mark) is the variant's own and a failing variant costs only its row.
 Per variant: particles (fluid / boundary / body / active fluid / wet boundary doing neighbour work), steps,
@@ -47,6 +52,13 @@ class _Variant(argparse.Action):
         ns.variants.append(dict(label=label, spec=spec, set=[]))
 
 
+class _Tree(argparse.Action):
+    def __call__(self, parser, ns, value, option_string=None):
+        if not ns.variants:
+            parser.error("--tree applies to the --variant before it")
+        ns.variants[-1]["tree"] = str(Path(value).resolve())
+
+
 class _Set(argparse.Action):
     def __call__(self, parser, ns, value, option_string=None):
         (ns.variants[-1]["set"] if ns.variants else ns.global_set).append(value)
@@ -60,11 +72,20 @@ def measure(job: dict) -> dict:
     return dict(result=r, machine=machine_info(job["device"]))
 
 
-def measure_isolated(job: dict, timeout: float | None) -> dict:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(job)]
+def measure_isolated(job: dict, timeout: float | None, tree: str | None = None) -> dict:
+    """One variant in a child process: this tree's run.py, or (``tree``) another source tree's, with that
+    tree first on PYTHONPATH."""
+    import os
+
+    root = Path(tree) if tree else ROOT
+    cmd = [sys.executable, str(root / "benchmarks" / "run.py"), "--child", json.dumps(job)]
+    env = dict(os.environ)
+    if tree:
+        env["PYTHONPATH"] = os.pathsep.join([str(root)] + [q for q in env.get("PYTHONPATH", "").split(os.pathsep)
+                                                           if q and Path(q).resolve() != ROOT])
     try:
-        p = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                           timeout=timeout)
+        p = subprocess.run(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           timeout=timeout, env=env)
     except subprocess.TimeoutExpired as e:
         err = e.stderr.decode(errors="replace") if isinstance(e.stderr, bytes) else (e.stderr or "")
         return dict(error=f"timed out after {timeout} s", stderr_tail=err[-2000:])
@@ -88,6 +109,8 @@ def main(argv=None):
     ap.add_argument("--scheme", default=None, help="scheme of the variants that name none (explicit, semi_implicit, "
                                                    "auto)")
     ap.add_argument("--variant", action=_Variant, dest="variants", default=[], metavar="[LABEL=]SCHEME[:OP[:PRESET]]")
+    ap.add_argument("--tree", action=_Tree, default=None, metavar="DIR",
+                    help="run the --variant before it with the source tree DIR (a baseline commit)")
     ap.add_argument("--set", action=_Set, dest="global_set", default=[], metavar="KEY=VALUE",
                     help="scene override: before the first --variant for all, after one for that variant")
     ap.add_argument("--steps", type=int, default=200, help="timed steps per variant (0: use --sim-time)")
@@ -124,14 +147,19 @@ def main(argv=None):
         if label in labels:
             label = f"{label} #{i}"
         labels.append(label)
-        jobs.append(dict(label=label, spec=spec, variant_overrides=variant_overrides(spec) + v["set"], job=dict(
+        jobs.append(dict(label=label, spec=spec, variant_overrides=variant_overrides(spec) + v["set"],
+                         tree=v.get("tree"), job=dict(
             scene=str(a.scene), overrides=ov, device=a.device, steps=a.steps if a.steps > 0 else 0,
             sim_time=a.sim_time, warmup=a.warmup, chunk=a.chunk, max_wall=a.max_wall)))
     from lavastruct.errors import SceneError
     from lavastruct.scene import load_scene
 
     bad = []
+    if a.no_isolate and any(j["tree"] for j in jobs):
+        sys.exit("--tree needs isolated variants (drop --no-isolate)")
     for j in jobs:  # every variant's scene is valid before anything runs
+        if j["tree"] and not (Path(j["tree"]) / "benchmarks" / "run.py").is_file():
+            sys.exit(f"variant {j['label']!r}: --tree {j['tree']} has no benchmarks/run.py")
         try:
             load_scene(a.scene, j["job"]["overrides"])
         except SceneError as e:
@@ -159,8 +187,9 @@ def main(argv=None):
                 traceback.print_exc()
                 res = dict(error=f"{type(e).__name__}: {e}")
         else:
-            res = measure_isolated(j["job"], a.timeout)
+            res = measure_isolated(j["job"], a.timeout, j["tree"])
         row = dict(variant=j["label"], spec=j["spec"], overrides=j["variant_overrides"],
+                   tree=j["tree"], tree_commit=commit(j["tree"]) if j["tree"] else None,
                    **(res["result"] if "result" in res else res))
         if "machine" in res and doc["machine"] is None:
             m = res["machine"]

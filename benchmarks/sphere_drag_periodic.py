@@ -92,7 +92,7 @@ def pressure_share(sim, wp) -> float:
     solver = next(iter(sim.solvers.values()))
     solver.grid.build(st.x, solver.cell)
     wp.launch(CK.body_loads, dim=cp.nbb, device=m.device,
-              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, st.mu,
+              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, sim.work.mu,
                       cp.start, 0],
               outputs=[cp.body_force])
     return float(cp.body_force.numpy().astype(np.float64).sum(0)[0])

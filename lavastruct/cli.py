@@ -50,19 +50,20 @@ def cmd_validate(args) -> int:
 
     scene = load_scene(args.scene, args.set)
     _init_warp(args.device)
-    model, state = build(scene, args.device)  # refuses a scene whose memory estimate does not fit (exit 2)
+    model, state, work = build(scene, args.device)  # refuses a scene whose memory estimate does not fit (exit 2)
     mem = estimate_memory(model)
     plan = plan_effects(scene)
     s = scene.solver
     from .solve.integrators import ExplicitSolver, make_extensions
-    solver = ExplicitSolver(model, state, make_extensions(model, state))  # lava effects set mu and the thermal dt
-    dt_expl, dt_semi = solver.estimate_dt()
+    solver = ExplicitSolver(model, work, make_extensions(model, state, work))  # lava effects: mu, the thermal dt
+    dt_expl, dt_semi = solver.estimate_dt(state)
     info = dict(scene=str(args.scene), particles=dict(fluid=model.n_fluid, boundary=model.n_boundary, total=model.n),
                 dp=model.dp, h=model.h, c0=model.c0, scheme=s.scheme,
                 dt_estimate=dict(explicit=dt_expl, semi_implicit=dt_semi),
                 steps_estimate=dict(explicit=int(s.t_end / dt_expl) + 1, semi_implicit=int(s.t_end / dt_semi) + 1),
                 memory_bytes=mem["device"], memory=mem, effects=plan.names,
-                fields=[dict(name=f.name, dtype=f.dtype, unit=f.unit, shape=f.shape) for f in plan.fields],
+                fields=[dict(name=f.name, dtype=f.dtype, unit=f.unit, shape=f.shape, advanced=f.advanced)
+                        for f in plan.fields],
                 kernels=plan.kernels)
     if args.json:
         print(json.dumps(_finite(info), indent=2, allow_nan=False))  # strict JSON: a non-finite value is null

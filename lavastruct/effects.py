@@ -17,13 +17,16 @@ from typing import Callable
 
 @dataclass(frozen=True)
 class FieldSpec:
-    """A per-particle array an effect owns: name, Warp dtype name, unit, shape."""
+    """A per-particle array an effect owns: name, Warp dtype name, unit, shape. ``advanced``: the step
+    advances it (part of the solution: one array in each of the two States, model.State.extra); else a
+    work field of the step (one array, model.Workspace.extra)."""
 
     name: str
     dtype: str
     unit: str
     shape: str = "(N,)"
     doc: str = ""
+    advanced: bool = False
 
 
 @dataclass(frozen=True)
@@ -47,13 +50,14 @@ class Effect:
 
 
 CORE_FIELDS = (
-    FieldSpec("x", "vec3", "m", "(N,)", "position (fluid then boundary particles)"),
-    FieldSpec("v", "vec3", "m/s", "(N,)", "velocity; for boundary particles the velocity seen by the fluid"),
-    FieldSpec("rho", "float32", "kg/m^3", "(N,)", "density"),
-    FieldSpec("p", "float32", "Pa", "(N,)", "pressure"),
+    FieldSpec("x", "vec3", "m", "(N,)", "position (fluid then boundary particles)", advanced=True),
+    FieldSpec("v", "vec3", "m/s", "(N,)", "velocity; for boundary particles the velocity seen by the fluid",
+              advanced=True),
+    FieldSpec("rho", "float32", "kg/m^3", "(N,)", "density", advanced=True),
+    FieldSpec("p", "float32", "Pa", "(N,)", "pressure", advanced=True),
     FieldSpec("mass", "float32", "kg", "(N,)", "particle mass"),
     FieldSpec("kind", "int32", "-", "(N,)", "0 fluid, 1 boundary"),
-    FieldSpec("active", "int32", "-", "(N,)", "1 while inside the domain"),
+    FieldSpec("active", "int32", "-", "(N,)", "1 while inside the domain", advanced=True),
     FieldSpec("v_wall", "vec3", "m/s", "(N,)", "prescribed wall velocity of boundary particles"),
     FieldSpec("a", "vec3", "m/s^2", "(N,)", "acceleration"),
     FieldSpec("drho", "float32", "kg/(m^3 s)", "(N,)", "density rate"),
@@ -118,7 +122,7 @@ EFFECTS: tuple[Effect, ...] = (
     Effect("heat.temperature", "GPUSPH predictor-corrector applied to T (Zago et al. 2018)", ("dTdt",), ("T",),
            lambda sc: ("heat_predict", "heat_correct") if sc.heat.conduction != "none" or sc.heat.cooling != "none"
            else (),
-           (FieldSpec("T", "float32", "K", "(N,)", "temperature (fluid and boundary particles)"),
+           (FieldSpec("T", "float32", "K", "(N,)", "temperature (fluid and boundary particles)", advanced=True),
             FieldSpec("T_half", "float32", "K", "(N,)", "temperature at the half step n*"),
             FieldSpec("dTdt", "float32", "K/s", "(N,)", "temperature rate")),
            runtime="lavastruct.lava.extension:HeatExtension",

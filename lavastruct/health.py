@@ -18,8 +18,8 @@ log = logging.getLogger("lavastruct")
 
 
 class Health:
-    def __init__(self, model, state, stepper):
-        self.model, self.state, self.stepper = model, state, stepper
+    def __init__(self, model, work, stepper):
+        self.model, self.work, self.stepper = model, work, stepper
         self.held_over_limit = 0     # steps whose held dt exceeded their limit, whole run
         self.worst_hold_ratio = 1.0  # smallest limit / held dt of those steps
 
@@ -27,7 +27,7 @@ class Health:
         """Raise BlowUpError if a step since the last call had a NaN / overspeed particle or a collapsed
         dt. Counts are of particles in the worst step (sph/fluid.py compute_dt), reset here once read.
         A held dt above a step's limit lowers the stepper's safety factor (logged, counted)."""
-        st = self.state
+        st = self.work
         h = st.health.numpy().copy()  # on the CPU numpy() is a view of the array, reset below
         n_nan, n_fast = max(h[0], h[4]), max(h[1], h[5])
         reset = h.copy()
@@ -52,7 +52,7 @@ class Health:
         sp = self.stepper
         s = self.model.scene.solver
         t, step = sp.time(), sp.steps()
-        vmax = float(self.state.vmax.numpy()[0])
+        vmax = float(self.work.vmax.numpy()[0])
         parts = []
         if n_nan:
             parts.append(f"{n_nan} particle(s) with NaN/inf position, velocity or density")

@@ -1,6 +1,7 @@
-"""Model (built once, read-only during a run) and State (the arrays a step advances).
+"""Model (built once, read-only during a run), State (the solution at one instant; a run double-buffers
+two) and Workspace (what a step computes besides the solution).
 
-``build(scene, device)`` turns a validated scene into both. Only the fields of the active
+``build(scene, device)`` turns a validated scene into the three. Only the fields of the active
 effects are allocated (see :mod:`lavastruct.effects`).
 """
 
@@ -69,17 +70,67 @@ class Model:
 
 @dataclass
 class State:
-    """Arrays advanced by a step (see :mod:`lavastruct.sph.fluid` for units and shapes).
+    """The solution at one instant: what a step reads (``state_in``) and writes (``state_out``).
 
-    x, v, rho, p: the solution at t; xh, vh, rhoh, ph: the half step n*; a, drho: rates;
-    mu: viscosity; active; dt [s] (1,), t [s] float64 (1,), step int32 (1,) live on the
-    device so a step never syncs with the host; extra: fields owned by optional effects.
+    Two States double-buffer a run (lavastruct/stepper.py), as Newton's do: a step reads one and writes
+    every element of the other, so ``state_in`` is the state at t^n for the whole step and the caller
+    swaps them after it. Units, shapes and dtypes (N particles, fluid then boundary, body particles last):
+
+    x [m] vec3 (N,); v [m/s] vec3 (N,) (boundary particles: the velocity the fluid sees); rho [kg/m^3]
+    float32 (N,); p [Pa] float32 (N,); active int32 (N,) 1 while inside the domain; t [s] float64 (1,);
+    step int32 (1,) steps taken; extra: the fields of active effects that the step advances (effects.py
+    FieldSpec ``advanced``: T [K] of heat.temperature), by name. t and step live on the device, so a step
+    never syncs with the host.
     """
 
     x: wp.array
     v: wp.array
     rho: wp.array
     p: wp.array
+    active: wp.array
+    t: wp.array
+    step: wp.array
+    extra: dict = field(default_factory=dict)
+
+    #: the arrays of a State, in order (extra aside)
+    ARRAYS = ("x", "v", "rho", "p", "active", "t", "step")
+
+    def fields(self) -> dict[str, wp.array]:
+        """The per-particle arrays by name (x, v, rho, p, active, then the effects' advanced fields)."""
+        out = {k: getattr(self, k) for k in ("x", "v", "rho", "p", "active")}
+        out.update(self.extra)
+        return out
+
+    def copy(self) -> "State":
+        """A new State on the same device holding a copy of every array (the second buffer of a run)."""
+        return State(**{k: wp.clone(getattr(self, k)) for k in self.ARRAYS},
+                     extra={k: wp.clone(a) for k, a in self.extra.items()})
+
+    def assign(self, other: "State"):
+        """Copy every array of ``other`` into this State (device copies, no allocation)."""
+        for k in self.ARRAYS:
+            wp.copy(getattr(self, k), getattr(other, k))
+        for k, a in self.extra.items():
+            wp.copy(a, other.extra[k])
+
+
+@dataclass
+class Workspace:
+    """What a step computes besides the solution, shared by the solvers of a run and by both States:
+    the half step n* of the predictor-corrector, the rates, the viscosity, the time step and the health
+    counters. Nothing here is part of the solution a step hands on, except what the stepper reads at
+    host syncs (dt, dt_log, health, vmax) and the viscosity a rheology sets at the start of each stage.
+
+    xh [m] vec3, vh [m/s] vec3, rhoh [kg/m^3], ph [Pa] (N,): the stage n*; a [m/s^2] vec3 (N,) and drho
+    [kg/(m^3 s)] (N,): the rates of the stage last evaluated; mu [Pa s] (N,): dynamic viscosity of the
+    stage; dt [s] float32 (1,): the step's dt; dt_terms (4,): per-step minima the dt limits are built from
+    (sph/fluid.py compute_dt); dt_log (6,): [dt, acceleration, sound, viscous, thermal limits [s],
+    smallest limit / held dt]; health int32 (8,) (compute_dt, wrap_and_check); vmax [m/s] (1,) the
+    largest fluid speed since the last sync; dt_hold [s] (1,): 0, or the dt held over the current chunk
+    (lavastruct/stepper.py); extra: the work fields of active effects (T_half, dTdt, surface_area,
+    strain_rate ...), by name.
+    """
+
     xh: wp.array
     vh: wp.array
     rhoh: wp.array
@@ -87,20 +138,20 @@ class State:
     a: wp.array
     drho: wp.array
     mu: wp.array
-    active: wp.array
     dt: wp.array
-    t: wp.array
-    step: wp.array
     dt_terms: wp.array
     dt_log: wp.array
     health: wp.array
     vmax: wp.array
-    #: [s] float32 (1,): 0, or the dt held over the current chunk of steps (sph/fluid.py compute_dt)
-    dt_hold: wp.array = None
+    dt_hold: wp.array
     extra: dict = field(default_factory=dict)
 
+    #: the arrays of a Workspace, in order (extra aside)
+    ARRAYS = ("xh", "vh", "rhoh", "ph", "a", "drho", "mu", "dt", "dt_terms", "dt_log", "health", "vmax", "dt_hold")
+
     def fields(self) -> dict[str, wp.array]:
-        out = {k: getattr(self, k) for k in ("x", "v", "rho", "p", "a", "drho", "mu", "active")}
+        """The per-particle arrays a frame may store (a, drho, mu, then the effects' work fields)."""
+        out = {k: getattr(self, k) for k in ("a", "drho", "mu")}
         out.update(self.extra)
         return out
 
@@ -144,8 +195,9 @@ def sph_params(scene, parts: Particles, h: float) -> SphParams:
     return P
 
 
-def build(scene, device: str = "cpu") -> tuple[Model, State]:
-    """Scene -> (Model, State) on ``device``. Refuses (SceneError) a scene whose memory estimate does not fit:
+def build(scene, device: str = "cpu") -> tuple[Model, State, Workspace]:
+    """Scene -> (Model, State at t = 0, Workspace) on ``device``. Refuses (SceneError) a scene whose memory
+    estimate does not fit:
     the lattice before it is built, the particle arrays before they are allocated."""
     check_memory(scene, device)
     parts = build_particles(scene)
@@ -179,20 +231,22 @@ def build(scene, device: str = "cpu") -> tuple[Model, State]:
         model.bodies = parts.bodies
     rho = parts.rho.astype(np.float32)
     p = parts.c0**2 * rho0 / scene.material.gamma * ((rho / rho0) ** scene.material.gamma - 1.0)
-    state = State(x=v3(parts.x), v=v3(parts.v), rho=f32(rho), p=f32(p), xh=v3(parts.x), vh=v3(parts.v),
-                  rhoh=f32(rho), ph=f32(p), a=wp.zeros(n, dtype=wp.vec3, device=device),
-                  drho=wp.zeros(n, dtype=float, device=device), mu=f32(np.full(n, mu0)), active=i32(np.ones(n)),
-                  dt=f32([s.dt_max]), t=wp.zeros(1, dtype=wp.float64, device=device),
-                  step=wp.zeros(1, dtype=wp.int32, device=device), dt_terms=f32(np.full(4, 1e30)),
-                  dt_log=f32([0, 0, 0, 0, 0, 1]), health=wp.zeros(8, dtype=wp.int32, device=device),
-                  vmax=wp.zeros(1, dtype=float, device=device), dt_hold=wp.zeros(1, dtype=float, device=device))
+    state = State(x=v3(parts.x), v=v3(parts.v), rho=f32(rho), p=f32(p), active=i32(np.ones(n)),
+                  t=wp.zeros(1, dtype=wp.float64, device=device), step=wp.zeros(1, dtype=wp.int32, device=device))
+    work = Workspace(xh=v3(parts.x), vh=v3(parts.v), rhoh=f32(rho), ph=f32(p),
+                     a=wp.zeros(n, dtype=wp.vec3, device=device),
+                     drho=wp.zeros(n, dtype=float, device=device), mu=f32(np.full(n, mu0)), dt=f32([s.dt_max]),
+                     dt_terms=f32(np.full(4, 1e30)), dt_log=f32([0, 0, 0, 0, 0, 1]),
+                     health=wp.zeros(8, dtype=wp.int32, device=device), vmax=wp.zeros(1, dtype=float, device=device),
+                     dt_hold=wp.zeros(1, dtype=float, device=device))
     for spec in plan.fields:
         if spec.name.startswith(("cg_", "body_")):
             continue  # owned by the linear solver / the body coupling, allocated there
-        if not hasattr(state, spec.name) and spec.name not in ("mass", "kind", "v_wall"):
-            dtype = {"vec3": wp.vec3, "float32": float, "int32": wp.int32}[spec.dtype]
-            state.extra[spec.name] = wp.zeros(n, dtype=dtype, device=device)
-    return model, state
+        if spec.name in State.ARRAYS or spec.name in Workspace.ARRAYS or spec.name in ("mass", "kind", "v_wall"):
+            continue
+        dtype = {"vec3": wp.vec3, "float32": float, "int32": wp.int32}[spec.dtype]
+        (state if spec.advanced else work).extra[spec.name] = wp.zeros(n, dtype=dtype, device=device)
+    return model, state, work
 
 
 # -- memory: estimated from the scene before anything is allocated (issue 14) -----------------------------
@@ -240,13 +294,15 @@ def device_bytes_per_particle(scene) -> float:
 
     plan = plan_effects(scene)
     s = scene.solver
-    per = 36 + 88  # model: mass, kind, v_wall, wall_nd; state: x, v, xh, vh, a, rho, p, rhoh, ph, drho, mu, active
+    # model: mass, kind, v_wall, wall_nd (36); two States: x, v, rho, p, active (2 x 36); the Workspace: xh, vh,
+    # rhoh, ph, a, drho, mu (52)
+    per = 36 + 2 * 36 + 52
     size = {"vec3": 12, "float32": 4, "int32": 4}
     state_names = {"x", "v", "rho", "p", "a", "drho", "mu", "active", "mass", "kind", "v_wall"}
     for spec in plan.fields:
         if spec.name.startswith(("cg_", "body_")) or spec.name in state_names:
             continue
-        per += size.get(spec.dtype, 4)
+        per += size.get(spec.dtype, 4) * (2 if spec.advanced else 1)  # an advanced field is in both States
     names = plan.names
     if any(n.startswith("heat.") for n in names):
         per += 16  # HeatExtension: mode, T_fixed, k, rhoc
@@ -363,10 +419,11 @@ def check_memory(scene, device: str, n: int | None = None) -> dict:
 
 
 def kinetic_energy(model: Model, state: State) -> float:
+    """Kinetic energy [J] of the active fluid particles of ``state``."""
     v = state.v.numpy()[: model.n_fluid]
     m = model.mass.numpy()[: model.n_fluid]
     act = state.active.numpy()[: model.n_fluid] > 0
     return float(0.5 * np.sum(m[act] * np.sum(v[act] ** 2, axis=1)))
 
 
-__all__ = ["Model", "State", "build", "estimate_memory", "check_memory", "kinetic_energy"]
+__all__ = ["Model", "State", "Workspace", "build", "estimate_memory", "check_memory", "kinetic_energy"]

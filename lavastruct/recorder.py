@@ -36,7 +36,7 @@ class Recorder:
             w.append_bodies(sim.coupling.sync_rows(0.0))
         if sim.probes is not None:
             w.write_probes(sim.probes)
-        w.write_frame(sim.state, 0.0, 0, 0.0, self.boundary, self._frame_extra())
+        w.write_frame(sim.state, sim.work, 0.0, 0, 0.0, self.boundary, self._frame_extra())
 
     @property
     def active(self) -> bool:
@@ -68,7 +68,8 @@ class Recorder:
 
     def frame(self, t: float, dt: float):
         if self.writer is not None:
-            self.writer.write_frame(self.sim.state, t, self.sim.steps(), dt, self.boundary, self._frame_extra())
+            self.writer.write_frame(self.sim.state, self.sim.work, t, self.sim.steps(), dt, self.boundary,
+                                    self._frame_extra())
 
     def checkpoint(self, run: dict):
         """Write DIR/checkpoint.h5 atomically (io/hdf5.py write_checkpoint) with everything a step
@@ -76,12 +77,14 @@ class Recorder:
         from .io.hdf5 import write_checkpoint
 
         sim, w = self.sim, self.writer
-        st = sim.state
+        st, wk = sim.state, sim.work
         w.f.flush()  # result.h5 on disk holds every row the checkpoint counts
         arrays = dict(model_v_wall=sim.model.v_wall.numpy(), model_wall_nd=sim.model.wall_nd.numpy())
-        for name in ("xh", "vh", "rhoh", "ph", "a", "drho", "dt_terms", "dt_log", "health", "vmax", "t", "step"):
+        for name in ("t", "step"):
             arrays[name] = getattr(st, name).numpy()
-        arrays["dt_array"] = st.dt.numpy()
+        for name in ("xh", "vh", "rhoh", "ph", "a", "drho", "dt_terms", "dt_log", "health", "vmax"):
+            arrays[name] = getattr(wk, name).numpy()
+        arrays["dt_array"] = wk.dt.numpy()
         si = sim.solvers.get("semi_implicit")
         if si is not None:
             arrays["linear_stats"] = si.linear.stats.numpy()
@@ -92,7 +95,7 @@ class Recorder:
                    dt_hold=dict(safety=sim.stepper.safety, held_over_limit=sim.health.held_over_limit,
                                 worst_ratio=sim.health.worst_hold_ratio))
         t, step = run["t"], sim.steps()
-        write_checkpoint(w.dir / "checkpoint.h5", st, t, step, run["dt"],
+        write_checkpoint(w.dir / "checkpoint.h5", st, wk, t, step, run["dt"],
                          sim.coupling.checkpoint_arrays() if sim.coupling is not None else None,
                          arrays=arrays, run=run, scene=w.scene_json)
         sim.last_checkpoint = (w.dir / "checkpoint.h5", t, step)

@@ -56,9 +56,9 @@ class Simulation:
     def __init__(self, scene, device: str = "cpu"):
         self.scene = scene
         self.device = device
-        self.model, self.state = build(scene, device)
-        self.stepper = Stepper(self.model, self.state, device)
-        self.health = Health(self.model, self.state, self.stepper)
+        self.model, state, self.work = build(scene, device)
+        self.stepper = Stepper(self.model, state, self.work, device)
+        self.health = Health(self.model, self.work, self.stepper)
         self.solvers = self.stepper.solvers
         self.extensions = self.stepper.extensions
         self.coupling = self.stepper.coupling
@@ -70,6 +70,11 @@ class Simulation:
         #: (path, t, step) of the last checkpoint this run wrote (None: none yet)
         self.last_checkpoint: tuple | None = None
         self._resume: dict | None = None  # host counters read from a checkpoint by restore()
+
+    @property
+    def state(self):
+        """The current State (model.State: the solution at t; the stepper double-buffers two)."""
+        return self.stepper.state
 
     @property
     def scheme(self) -> str:
@@ -105,18 +110,19 @@ class Simulation:
         return s.linear.read_stats() if s else {}
 
     def diagnostics(self) -> dict:
-        lg = self.state.dt_log.numpy()
-        row = {D.T: self.time(), D.STEP: self.steps(), D.DT: float(self.state.dt.numpy()[0]), D.DT_LIMIT: float(lg[0]),
+        w = self.work
+        lg = w.dt_log.numpy()
+        row = {D.T: self.time(), D.STEP: self.steps(), D.DT: float(w.dt.numpy()[0]), D.DT_LIMIT: float(lg[0]),
                D.DT_ACCELERATION: float(lg[1]), D.DT_SOUND: float(lg[2]), D.DT_VISCOUS: float(lg[3]),
-               D.KINETIC_ENERGY: kinetic_energy(self.model, self.state), D.VMAX: float(self.state.vmax.numpy()[0]),
-               D.LOST: int(self.state.health.numpy()[2]), D.SCHEME: 0 if self.scheme == "explicit" else 1}
+               D.KINETIC_ENERGY: kinetic_energy(self.model, self.state), D.VMAX: float(w.vmax.numpy()[0]),
+               D.LOST: int(w.health.numpy()[2]), D.SCHEME: 0 if self.scheme == "explicit" else 1}
         if self.stepper.hold:
             row.update({D.DT_HELD: self.stepper.held, D.DT_HELD_OVER_LIMIT: self.health.held_over_limit})
         ls = self.linear_stats()
         if ls:
             row.update({D.CG_SOLVES: ls["solves"], D.CG_ITERATIONS: ls["iterations"],
                         D.CG_NOT_CONVERGED: ls["not_converged"], D.CG_LAST_RESIDUAL: ls["last_residual"]})
-        self.state.vmax.zero_()
+        w.vmax.zero_()
         return row
 
     def _choose_scheme(self, chunk_wall: float, chunk_steps: int):
@@ -177,13 +183,15 @@ class Simulation:
                                  f"scene builds {dst.shape}; cannot resume")
             dst.assign(src)
 
-        for name in ("x", "v", "rho", "p", "mu", "active", "xh", "vh", "rhoh", "ph", "a", "drho", "dt_terms",
-                     "dt_log", "health", "vmax", "t", "step"):
+        w = self.work
+        for name in ("x", "v", "rho", "p", "active", "t", "step"):
             put(getattr(st, name), name)
-        for name, arr in st.extra.items():
+        for name in ("xh", "vh", "rhoh", "ph", "a", "drho", "mu", "dt_terms", "dt_log", "health", "vmax"):
+            put(getattr(w, name), name)
+        for name, arr in list(st.extra.items()) + list(w.extra.items()):
             if name in arrays:
                 put(arr, name)
-        put(st.dt, "dt_array")
+        put(w.dt, "dt_array")
         put(self.model.v_wall, "model_v_wall")
         put(self.model.wall_nd, "model_wall_nd")
         si = self.solvers.get("semi_implicit")
@@ -193,7 +201,7 @@ class Simulation:
         if self.probes is not None and "probes_next_t" in arrays:
             put(self.probes.next_t, "probes_next_t")
         if self.coupling is not None:
-            self.coupling.restore(ck["bodies"])
+            self.coupling.restore(ck["bodies"], st)
         self.scheme = run["scheme"] if run["scheme"] in self.solvers else self.scheme
         self.steps_by_scheme.update({k: int(v) for k, v in run["steps_by_scheme"].items() if k in self.solvers})
         self.last_checkpoint = (path, run["t"], int(ck["step"]))

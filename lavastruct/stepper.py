@@ -1,9 +1,11 @@
-"""The stepper: the solvers of a scene's schemes and the effects they share, advancing one State by
-chunks of steps between host syncs, each chunk replayed from a captured CUDA graph.
+"""The stepper: the solvers of a scene's schemes and the effects they share, advancing the run's two
+States (double-buffered, as Newton's: each step reads one and writes the other, then they swap) by
+chunks of steps between host syncs, each step replayed from a captured CUDA graph.
 
 Between two syncs ``advance(n)`` only launches kernels (or replays a graph). The first step of a
 scheme runs uncaptured (it compiles modules and sizes the hash grid); the next is recorded and its
-graph serves the following steps.
+graph serves the following steps of the same direction (one graph per scheme, held-dt rung and
+direction: state 0 -> 1 or 1 -> 0, as the arrays a graph reads and writes are fixed when it is recorded).
 
 Held dt (``solver.dt_hold``). Newton's SolverXPBD takes dt as a host float, so a step with bodies
 that reads dt back from the device (one read per step) cannot be captured. In hold mode the host
@@ -12,11 +14,11 @@ picks, at each sync, the chunk's dt from the last step's limit (sph/fluid.py com
     dt_held = dt_max 2^(-k/16),  k = ceil(16 log2(dt_max / (safety dt_limit))),  k >= 0,
 
 a ladder so that a graph recorded for one value serves every chunk at that value. The device takes
-dt_held for every step of the chunk (state.dt_hold), the bodies are advanced by the same host value
-(coupling ``host_dt``); a step whose own limit fell below dt_held is counted (health[6], smallest
-ratio in dt_log[5]) and the host lowers the safety factor for the following chunks (``Health``).
-With safety 0.9 the held dt is on average 0.9 x 2^(-1/32) = 0.88 of the adaptive one: the price, in
-steps, of a captured coupled step.
+dt_held for every step of the chunk (``step(state_in, state_out, dt_held)`` writes it to work.dt_hold),
+the bodies are advanced by the same host value (the solver's ``dt_host``); a step whose own limit fell below
+dt_held is counted (health[6], smallest ratio in dt_log[5]) and the host lowers the safety factor for the
+following chunks (``Health``). With safety 0.9 the held dt is on average 0.9 x 2^(-1/32) = 0.88 of the
+adaptive one: the price, in steps, of a captured coupled step.
 """
 
 from __future__ import annotations
@@ -36,14 +38,17 @@ LADDER = 16
 
 
 class Stepper:
-    """Solvers of the scene's schemes (``auto``: both) sharing one set of effects; ``advance(n)``."""
+    """Solvers of the scene's schemes (``auto``: both) sharing one set of effects and one Workspace,
+    advancing two States; ``advance(n)``. ``state`` is the current one (the last step's state_out)."""
 
-    def __init__(self, model, state, device: str):
-        self.model, self.state, self.device = model, state, device
+    def __init__(self, model, state, work, device: str):
+        self.model, self.work, self.device = model, work, device
         s = model.scene.solver
-        self.extensions = make_extensions(model, state)
+        self.extensions = make_extensions(model, state, work)  # initial values of the effects go into ``state``
+        self.states = [state, state.copy()]
+        self.cur = 0             # index of the current State in self.states
         names = ("explicit", "semi_implicit") if s.scheme == "auto" else (s.scheme,)
-        self.solvers = {k: make_solver(model, state, k, self.extensions) for k in names}
+        self.solvers = {k: make_solver(model, state, work, k, self.extensions) for k in names}
         self.scheme = "explicit" if s.scheme == "auto" else s.scheme
         self.coupling = next((e for e in self.extensions if hasattr(e, "sync_rows")), None)
         # [[probe]] sampling (sph/probes.py): device ring buffer, read at every sync
@@ -56,6 +61,11 @@ class Stepper:
         self.held = 0.0          # [s] the dt held over the current chunk (0: adaptive)
         self._graphs: dict[tuple, object] = {}
         self.steps_by_scheme = {k: 0 for k in self.solvers}
+
+    @property
+    def state(self):
+        """The current State (t^n of the next step)."""
+        return self.states[self.cur]
 
     # -- held dt ------------------------------------------------------------------------
     def held_dt(self, limit: float) -> tuple[int, float]:
@@ -73,10 +83,9 @@ class Stepper:
         if not self.hold:
             return None
         if int(self.state.step.numpy()[0]) == 0:
-            self._set_held(0.0)  # no limit known yet: the first step is adaptive (and uncaptured)
+            self.held = 0.0  # no limit known yet: the first step is adaptive (and uncaptured)
             return None
-        k, dt = self.held_dt(self.limit())
-        self._set_held(dt)
+        k, self.held = self.held_dt(self.limit())
         return k
 
     def limit(self) -> float:
@@ -84,7 +93,7 @@ class Stepper:
         sound and dt_max, the viscous limit for the explicit scheme with viscosity, the thermal one where
         it applies (sph/fluid.py compute_dt; dt_log holds every limit, so a scheme switch of ``auto``
         holds the new scheme's limit, not the one the previous scheme used)."""
-        lg = self.state.dt_log.numpy()
+        lg = self.work.dt_log.numpy()
         solver = self.solvers[self.scheme]
         d = min(float(lg[1]), float(lg[2]), float(self.model.scene.solver.dt_max))
         if self.scheme == "explicit" and getattr(solver, "viscous", 0):
@@ -93,27 +102,29 @@ class Stepper:
             d = min(d, float(lg[4]))
         return d
 
-    def _set_held(self, dt: float):
-        self.held = dt
-        self.state.dt_hold.fill_(dt)
-        if self.coupling is not None:
-            self.coupling.host_dt = dt if dt > 0.0 else None
-
     # -- stepping -----------------------------------------------------------------------
     def step(self, key=None):
+        """One step from the current State into the other, then swap (``key``: the held-dt rung, None when
+        adaptive)."""
         solver = self.solvers[self.scheme]
+        s_in, s_out = self.states[self.cur], self.states[1 - self.cur]
+        dt = self.held if (self.hold and key is not None) else None
         if not self.use_graph or (self.hold and key is None):
-            solver.step()
-            return
-        g = self._graphs.get((self.scheme, key))
-        if g is None:
-            solver.step()  # this step runs uncaptured: it compiles modules and sizes the hash grid
-            wp.synchronize_device(self.device)
-            with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
-                solver.step()  # recorded, not run: the graph serves the following steps
-            self._graphs[(self.scheme, key)] = cap.graph
-            return
-        wp.capture_launch(g)
+            solver.step(s_in, s_out, dt)
+        else:
+            gkey = (self.scheme, key, self.cur)
+            g = self._graphs.get(gkey)
+            if g is None:
+                # this step runs uncaptured (it compiles modules and sizes the hash grid), then the graph of
+                # the same step is recorded, not run: it serves the following steps of this direction
+                solver.step(s_in, s_out, dt)
+                wp.synchronize_device(self.device)
+                with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
+                    solver.step(s_in, s_out, dt)
+                self._graphs[gkey] = cap.graph
+            else:
+                wp.capture_launch(g)
+        self.cur = 1 - self.cur
 
     def advance(self, n: int):
         """n steps; host reads only before the first (hold mode: the chunk's dt)."""
@@ -132,7 +143,7 @@ class Stepper:
         return float(self.state.t.numpy()[0])
 
     def dt(self) -> float:
-        return float(self.state.dt.numpy()[0])
+        return float(self.work.dt.numpy()[0])
 
     def steps(self) -> int:
         return int(self.state.step.numpy()[0])

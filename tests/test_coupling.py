@@ -164,11 +164,12 @@ def test_momentum_bookkeeping(scheme):
                     "position": [L / 2, 3 * dp, L / 2], "density": RHO, "mode": "free", "velocity": [0.05, 0.0, 0.0]}],
           "coupling": {"static_shapes": False}}
     sim = Simulation(scene_from_dict(sc), DEVICE)
-    m, st, cp = sim.model, sim.state, sim.coupling
+    m, cp = sim.model, sim.coupling
     nf = m.n_fluid
     mass = m.mass.numpy()[:nf].astype(np.float64)
 
     def momentum():
+        st = sim.state  # the current State (the stepper double-buffers two)
         v = st.v.numpy()[:nf].astype(np.float64)
         act = st.active.numpy()[:nf] > 0
         return (mass[act, None] * v[act]).sum(0), cp.mass[0] * cp.s0.body_qd.numpy()[0, :3].astype(np.float64)
@@ -187,6 +188,7 @@ def test_momentum_bookkeeping(scheme):
         return  # (1) is a property of the shared pair terms, checked once
     # (1) exact equal and opposite at the current state (stage-0 arrays)
     solver = sim.solvers["explicit"]
+    st = sim.state
     grid = solver.grid
     grid.build(st.x, solver.cell)
     a = wp.zeros(m.n, dtype=wp.vec3, device=m.device)
@@ -196,7 +198,7 @@ def test_momentum_bookkeeping(scheme):
     def fluid_force(active):
         rates = F.make_fluid_rates(True, int(m.params.diffusion), False, bool(m.dynamic_boundary))
         wp.launch(rates, dim=m.n, device=m.device,
-                  inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, active, st.mu, m.v_wall,
+                  inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, active, sim.work.mu, m.v_wall,
                           m.body_start, solver.wet], outputs=[a, drho, dtt])
         return (mass[:, None] * a.numpy()[:nf].astype(np.float64)).sum(0)
 
@@ -206,7 +208,8 @@ def test_momentum_bookkeeping(scheme):
     f_with = fluid_force(st.active)
     f_without = fluid_force(wp.array(off, dtype=wp.int32, device=m.device))
     wp.launch(CK.body_loads, dim=cp.nbb, device=m.device,
-              inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, st.mu, cp.start, 1],
+              inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, sim.work.mu, cp.start,
+                      1],
               outputs=[cp.body_force])
     f_body = cp.body_force.numpy().astype(np.float64).sum(0)
     on_fluid = f_with - f_without

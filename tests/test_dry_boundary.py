@@ -29,10 +29,11 @@ def _state(scene_name, overrides, skip):
     scene = load_scene(ROOT / "scenarios" / f"{scene_name}.toml", overrides + [f"solver.skip_dry_boundary={skip}"])
     sim = Simulation(scene, DEVICE)
     sim.advance(40)
-    st = sim.state
+    st, w = sim.state, sim.work
     solver = sim.solvers[sim.scheme]
-    out = {k: getattr(st, k).numpy().copy() for k in ("x", "v", "rho", "p", "a", "drho", "xh", "vh", "rhoh", "ph")}
-    out.update({k: a.numpy().copy() for k, a in st.extra.items()})  # T, T_half, dTdt, ... of the lava effects
+    out = {k: getattr(st, k).numpy().copy() for k in ("x", "v", "rho", "p")}
+    out.update({k: getattr(w, k).numpy().copy() for k in ("a", "drho", "xh", "vh", "rhoh", "ph")})
+    out.update({k: a.numpy().copy() for k, a in (st.extra | w.extra).items()})  # T, T_half, dTdt ... (lava)
     if sim.coupling is not None:
         out["body_force"] = sim.coupling.body_force.numpy().copy()
         out["body_q"] = sim.coupling.s0.body_q.numpy().copy()

@@ -21,8 +21,9 @@ def _undeclared(names, plan) -> set:
 
 
 def launched_kernels(scene, monkeypatch, steps=2):
-    model, state = build(scene, DEVICE)
-    solver = make_solver(model, state)
+    model, state, work = build(scene, DEVICE)
+    solver = make_solver(model, state, work)
+    out = state.copy()
     names = []
     real = wp.launch
 
@@ -32,9 +33,20 @@ def launched_kernels(scene, monkeypatch, steps=2):
 
     monkeypatch.setattr(wp, "launch", spy)
     for _ in range(steps):
-        solver.step()
+        solver.step(state, out)
+        state, out = out, state
     monkeypatch.setattr(wp, "launch", real)
-    return model, state, set(names)
+    return model, _Fields(state, work), set(names)
+
+
+class _Fields:
+    """The arrays a step left: the current State's and the Workspace's."""
+
+    def __init__(self, state, work):
+        self.state, self.work, self.drho = state, work, work.drho
+
+    def fields(self) -> dict:
+        return self.state.fields() | self.work.fields()
 
 
 def test_isothermal_scene_has_no_thermal_field_or_kernel(monkeypatch):

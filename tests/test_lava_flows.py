@@ -97,7 +97,7 @@ def test_cooling_shortens_the_flow():
                                        h_c=100.0), t_end, 6)
     nf = sim.model.n_fluid
     T = sim.state.extra["T"].numpy()[:nf]
-    mu = sim.state.mu.numpy()[:nf]
+    mu = sim.work.mu.numpy()[:nf]
     shorter = 1 - (cool[-1] - x0) / (iso[-1] - x0)
     print(f"cooling: isothermal fronts {np.round(iso, 3)}, cooled {np.round(cool, 3)} m; advance {shorter:.0%} "
           f"shorter; mean T {T.mean():.0f} K, mean mu {mu.mean():.0f} Pa s (T0 1323 K, mu0 59.4 Pa s)")
@@ -115,7 +115,7 @@ def test_cooling_shortens_the_flow():
     grid = np.column_stack([gx.ravel(), gz.ravel()])
     void = grid[tree.query(grid)[0] > 0.75 * DP]
     x = xs[:nf]
-    flagged = sim.state.extra["surface_area"].numpy()[:nf] > 0
+    flagged = sim.work.extra["surface_area"].numpy()[:nf] > 0
     depth = cKDTree(void).query(x[:, [0, 2]])[0]
     interior = depth > 2 * sim.model.h
     top = depth < 0.75 * DP + 0.5 * DP  # the particles next to a void: the first layer

@@ -81,10 +81,10 @@ def test_blob_cooling_rate_matches_radiation_plus_convection():
     scene = scene_from_dict(blob_scene(R, dp, T0, 0.0, 1.0))
     sim = Simulation(scene, DEVICE)
     m, st = sim.model, sim.state
-    sim.solvers["explicit"]._rates(st.x, st.v, st.rho, st.p, 1, 1)
+    sim.solvers["explicit"].evaluate_rates(st)
     nf = m.n_fluid
-    area = st.extra["surface_area"].numpy()[:nf]
-    dTdt = st.extra["dTdt"].numpy()[:nf]
+    area = sim.work.extra["surface_area"].numpy()[:nf]
+    dTdt = sim.work.extra["dTdt"].numpy()[:nf]
     mass = m.mass.numpy()[:nf]
     # the sphere of the same volume as the particles (lattice sampling of the mesh)
     R_eq = (3 * nf * dp**3 / (4 * math.pi)) ** (1 / 3)

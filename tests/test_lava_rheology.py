@@ -234,22 +234,22 @@ def yield_channel(dp, L, viscosity, **extra):
 def sheared_viscosity(scene, S, T_of_z=None):
     """mu and gd of the interior fluid particles after one rate evaluation of v = (S z, 0, 0); T_of_z sets the
     temperature field (heat scenes) before it."""
-    model, state = build(scene, DEVICE)
+    model, state, work = build(scene, DEVICE)
     x = state.x.numpy()
     v = np.zeros_like(x)
     v[:, 0] = S * x[:, 2]
     state.v.assign(v.astype(np.float32))
-    solver = make_solver(model, state)
+    solver = make_solver(model, state, work)
     if T_of_z is not None:
         T = state.extra["T"].numpy()
         T[: model.n_fluid] = T_of_z(x[: model.n_fluid, 2])
         state.extra["T"].assign(T)
-    solver._rates(state.x, state.v, state.rho, state.p, 1, 1)
+    solver.evaluate_rates(state)
     z = x[: model.n_fluid, 2]
     L = scene.domain.hi[2]
     inner = (z > 3 * scene.solver.dp) & (z < L - 3 * scene.solver.dp)
-    gd = state.extra["strain_rate"].numpy()[: model.n_fluid][inner]
-    mu = state.mu.numpy()[: model.n_fluid][inner]
+    gd = work.extra["strain_rate"].numpy()[: model.n_fluid][inner]
+    mu = work.mu.numpy()[: model.n_fluid][inner]
     return model, state, mu, gd, z[inner]
 
 

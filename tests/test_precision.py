@@ -59,7 +59,7 @@ def test_float32_solve_against_float64(implicit_walls):
     true_res = np.linalg.norm(b[:, comp] - A @ x32[:, comp]) / np.linalg.norm(b[:, comp])
     sol_err = np.linalg.norm(x32[:, comp] - x64[:, comp]) / np.linalg.norm(x64[:, comp])
     dt = sim.dt()
-    print(f"{solver.linear.method}: dt = {dt:.3g} s = {dt / sim.state.dt_log.numpy()[3]:.0f}x the viscous limit; "
+    print(f"{solver.linear.method}: dt = {dt:.3g} s = {dt / sim.work.dt_log.numpy()[3]:.0f}x the viscous limit; "
           f"float32 CG residual {solver.linear.read_stats()['last_residual']:.2e}, "
           f"true float64 residual {true_res:.2e}, solution error vs float64 {sol_err:.2e}")
     # the solver stops at float32 machine epsilon (1.2e-7) in its own (float32) residual; the true

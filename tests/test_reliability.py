@@ -215,7 +215,7 @@ def test_health_counts_particles_not_particle_steps():
     sim.advance(10)
     with pytest.raises(BlowUpError, match=rf"\b{nf} particle\(s\) with NaN"):
         sim.check_health()
-    assert not sim.state.health.numpy()[[0, 1, 3, 4, 5]].any()  # reset once reported
+    assert not sim.work.health.numpy()[[0, 1, 3, 4, 5]].any()  # reset once reported
 
 
 def _wait_for_checkpoint(path: Path, step: int, proc, timeout=300) -> None:

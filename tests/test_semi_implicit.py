@@ -27,7 +27,7 @@ def test_still_lava_box_stays_at_rest(nu_cap):
         sim.advance(30)
         sim.check_health()  # raises on NaN / runaway speed / collapsed dt
         ke.append(kinetic_energy(sim.model, sim.state))
-    lg = sim.state.dt_log.numpy()
+    lg = sim.work.dt_log.numpy()
     dt, dt_visc = lg[0], lg[3]
     print(f"nu_max = {nu_cap} m^2/s: dt = {dt:.3g} s; the explicit scheme would need dt <= {dt_visc:.3g} s "
           f"({dt / dt_visc:.3g}x smaller, {int(sim.time() / dt_visc)} steps for these {sim.steps()}); "
@@ -88,7 +88,7 @@ def test_high_viscosity_poiseuille_at_100x_viscous_dt():
     worst_be, worst_exact = 0.0, 0.0
     for sim, z, v in _run_channel(F, 3.08, 2, 8):
         t, dt = sim.time(), sim.dt()
-        lg = sim.state.dt_log.numpy()
+        lg = sim.work.dt_log.numpy()
         assert dt >= 99 * lg[3]
         exact = poiseuille_series(z, t, L_CH, NU_CH, F)
         be = F / (2 * NU_CH) * z * (L_CH - z) + _be_series(z, t, dt, L_CH, NU_CH, modes)
@@ -106,7 +106,7 @@ def test_high_viscosity_poiseuille_at_100x_viscous_dt():
     for sim, z, v in _run_channel(F, 1.0, 40, 1):  # dt = 300x the viscous limit, 64 tau
         steady = F / (2 * NU_CH) * z * (L_CH - z)
         e = np.sqrt(np.mean((v[:, 0] - steady) ** 2)) / vmax
-        print(f"dt = {sim.dt() / sim.state.dt_log.numpy()[3]:.0f}x viscous limit: steady L2 = {e:.4f}")
+        print(f"dt = {sim.dt() / sim.work.dt_log.numpy()[3]:.0f}x viscous limit: steady L2 = {e:.4f}")
         assert e < 0.01
 
 

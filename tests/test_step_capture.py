@@ -30,6 +30,23 @@ def _sim(name, ov):
     return Simulation(load_scene(ROOT / "scenarios" / f"{name}.toml", ov), DEVICE)
 
 
+def _step(sim, n=1, dt=None):
+    """n steps through the solvers' contract step(state_in, state_out, dt), swapping the stepper's two
+    States after each (what Stepper.step does, without its graphs)."""
+    sp = sim.stepper
+    for _ in range(n):
+        sim.solvers[sim.scheme].step(sp.states[sp.cur], sp.states[1 - sp.cur], dt)
+        sp.cur = 1 - sp.cur
+
+
+def _same_state(a, b):
+    for k in ("x", "v", "rho", "p", "active", "t", "step"):
+        assert np.array_equal(getattr(a.state, k).numpy(), getattr(b.state, k).numpy()), k
+    for k, arr in a.state.extra.items():
+        assert np.array_equal(arr.numpy(), b.state.extra[k].numpy()), k
+    assert np.array_equal(a.work.dt.numpy(), b.work.dt.numpy()), "dt"
+
+
 def _spy_host_reads(monkeypatch) -> list:
     """Record every device-to-host read (wp.array.numpy) and host synchronisation while patched."""
     reads = []
@@ -44,7 +61,6 @@ def _spy_host_reads(monkeypatch) -> list:
 def test_a_captured_step_replays_the_uncaptured_one(name, ov, monkeypatch):
     a, b = _sim(name, ov), _sim(name, ov)
     assert a.coupling is None
-    sa, sb = a.solvers[a.scheme], b.solvers[b.scheme]
     launches = []
     real = wp.launch
 
@@ -52,26 +68,22 @@ def test_a_captured_step_replays_the_uncaptured_one(name, ov, monkeypatch):
         launches.append(kernel.key)
         return real(kernel, *args, **kw)
 
-    sa.step()
+    _step(a)
     reads = _spy_host_reads(monkeypatch)
     monkeypatch.setattr(wp, "launch", spy)
-    sa.step()
+    _step(a)
     monkeypatch.undo()
     assert reads == [], f"{name}: a step read the device back: {reads}"
-    for _ in range(3):
-        sa.step()
-    sb.step()
+    _step(a, 3)
+    _step(b)
     with wp.ScopedCapture(device=DEVICE, force_module_load=False) as cap:
-        sb.step()                      # recorded, not run
-    for _ in range(4):
+        _step(b, 2)                    # recorded, not run: state 1 -> 0 -> 1 (both directions)
+    for _ in range(2):
         wp.capture_launch(cap.graph)
     print(f"{name} {ov}: {a.model.n} particles, {len(launches)} kernel launches per step "
           f"({len(set(launches))} kernels), t = {a.time():.6g} s")
     assert a.time() > 0 and a.steps() == b.steps() == 5
-    for k in ("x", "v", "rho", "p", "t", "dt", "step"):
-        assert np.array_equal(getattr(a.state, k).numpy(), getattr(b.state, k).numpy()), k
-    for k, arr in a.state.extra.items():
-        assert np.array_equal(arr.numpy(), b.state.extra[k].numpy()), k
+    _same_state(a, b)
 
 
 COUPLED = [("floating_block", ["solver.dp=0.04"]), ("wall_impact_small", []), ("wall_impact", ["solver.dp=0.04"])]
@@ -88,23 +100,21 @@ def test_a_coupled_step_with_a_held_dt_is_captured(name, ov, monkeypatch):
     a.advance(2)  # step 1 adaptive (no limit known yet), step 2 held: both pick the same ladder rung
     b.advance(2)
     held = a.stepper.held
-    assert held > 0 and held == b.stepper.held and a.coupling.host_dt == held
-    assert held <= a.model.scene.solver.dt_hold_safety * float(a.state.dt_log.numpy()[0]) * (1 + 1e-6)
-    sa, sb = a.solvers[a.scheme], b.solvers[b.scheme]
+    assert held > 0 and held == b.stepper.held
+    assert held <= a.model.scene.solver.dt_hold_safety * float(a.work.dt_log.numpy()[0]) * (1 + 1e-6)
     reads = _spy_host_reads(monkeypatch)
-    sa.step()
+    _step(a, dt=held)
     monkeypatch.undo()
     assert reads == [], f"{name}: a held coupled step read the device back: {reads}"
-    for _ in range(3):
-        sa.step()
+    assert a.solvers[a.scheme].dt_host == held  # Newton was stepped with the held host dt
+    _step(a, 3, dt=held)
     with wp.ScopedCapture(device=DEVICE, force_module_load=False) as cap:
-        sb.step()                      # recorded, not run
-    for _ in range(4):
+        _step(b, 2, dt=held)           # recorded, not run: both directions
+    for _ in range(2):
         wp.capture_launch(cap.graph)
     assert a.steps() == b.steps() == 6
-    assert float(a.state.dt.numpy()[0]) == pytest.approx(held, rel=1e-6)
-    for k in ("x", "v", "rho", "p", "t", "dt", "step"):
-        assert np.array_equal(getattr(a.state, k).numpy(), getattr(b.state, k).numpy()), k
+    assert float(a.work.dt.numpy()[0]) == pytest.approx(held, rel=1e-6)
+    _same_state(a, b)
     for k in ("body_q", "body_qd"):
         assert np.array_equal(getattr(a.coupling.s0, k).numpy(), getattr(b.coupling.s0, k).numpy()), k
     print(f"{name}: held dt {held:.4g} s, {a.model.n} particles")
@@ -117,24 +127,24 @@ def test_a_held_dt_above_the_limit_is_counted_and_lowers_the_next_chunk():
     from lavastruct.sph import fluid as F
 
     sim = _sim("wall_impact_small", ['solver.dt_hold="on"'])
-    st, s = sim.state, sim.scene.solver
+    st, w, s = sim.state, sim.work, sim.scene.solver
     c = s.cfl
     h = sim.model.h
     # limits: acceleration C1 sqrt(h/|a|) with |a| = 1 m/s^2, sound C2 h / c with c = 25 m/s
-    st.dt_terms.assign(np.array([h / 1.0, h / 25.0, 1e30, 1e30], np.float32))
+    w.dt_terms.assign(np.array([h / 1.0, h / 25.0, 1e30, 1e30], np.float32))
     limit = min(c.C1 * np.sqrt(h), c.C2 * h / 25.0, s.dt_max)
     held = 1.25 * limit
-    st.dt_hold.fill_(held)
+    w.dt_hold.fill_(held)
     wp.launch(F.compute_dt, dim=1, device=DEVICE,
-              inputs=[st.dt_terms, c.C1, c.C2, c.C3, c.C4, 0, 0, s.dt_max, s.dt_min, st.dt_hold],
-              outputs=[st.dt, st.t, st.step, st.dt_log, st.health])
-    assert float(st.dt.numpy()[0]) == pytest.approx(held, rel=1e-6)
-    assert int(st.health.numpy()[6]) == 1
-    assert float(st.dt_log.numpy()[5]) == pytest.approx(1 / 1.25, rel=1e-5)
-    assert float(st.dt_log.numpy()[0]) == pytest.approx(limit, rel=1e-5)
+              inputs=[w.dt_terms, c.C1, c.C2, c.C3, c.C4, 0, 0, s.dt_max, s.dt_min, w.dt_hold, st.t, st.step],
+              outputs=[w.dt, st.t, st.step, w.dt_log, w.health])
+    assert float(w.dt.numpy()[0]) == pytest.approx(held, rel=1e-6)
+    assert int(w.health.numpy()[6]) == 1
+    assert float(w.dt_log.numpy()[5]) == pytest.approx(1 / 1.25, rel=1e-5)
+    assert float(w.dt_log.numpy()[0]) == pytest.approx(limit, rel=1e-5)
     safety0 = sim.stepper.safety
     sim.check_health()                        # no blow-up: logged, counted, safety lowered
-    assert sim.health.held_over_limit == 1 and int(st.health.numpy()[6]) == 0
+    assert sim.health.held_over_limit == 1 and int(w.health.numpy()[6]) == 0
     assert sim.stepper.safety == pytest.approx(safety0 * 0.8)
     k, dt = sim.stepper.held_dt(limit)
     assert dt <= sim.stepper.safety * limit * (1 + 1e-9) and dt > sim.stepper.safety * limit * 2 ** (-1 / 16)
@@ -149,12 +159,12 @@ def test_a_scheme_switch_holds_the_new_schemes_limit():
     sim.scheme = "semi_implicit"
     sim.advance(3)
     sim.check_health()
-    lg = sim.state.dt_log.numpy()
+    lg = sim.work.dt_log.numpy()
     assert lg[3] < min(lg[1], lg[2])  # the viscous limit is the one the switch must respect
     sim.scheme = "explicit"
     sim.advance(5)
     sim.check_health()
-    lg = sim.state.dt_log.numpy()
+    lg = sim.work.dt_log.numpy()
     assert sim.health.held_over_limit == 0
     assert sim.stepper.held <= sim.stepper.safety * float(lg[3]) * (1 + 1e-6)
 

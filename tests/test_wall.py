@@ -42,8 +42,8 @@ def test_dry_wall_stays_in_place():
 
     ov = ["fluid.0.hi=[0.1,0.3,0.04]"] + [f'body.{k}.mode="resting"' for k in range(3)]
     scene = load_scene(ROOT / "scenarios" / "wall_impact.toml", overrides=ov)
-    model, state = build(scene, DEVICE)
-    cp = NewtonCoupling(model, state)
+    model, state, work = build(scene, DEVICE)
+    cp = NewtonCoupling(model, state, work)
     dt, window = 1e-3, 5
     P0 = cp.poses()
     prev = P0
@@ -153,12 +153,12 @@ def test_surge_on_the_wall_has_no_spurious_spike(hold):
     scene = load_scene(ROOT / "scenarios" / "wall_impact_small.toml", [f'solver.dt_hold="{hold}"'])
     sim = Simulation(scene, DEVICE)
     assert sim.stepper.hold == (hold == "on")
-    cp, st = sim.coupling, sim.state
+    cp, w_ = sim.coupling, sim.work
     inertia = cp.nm.body_inertia.numpy().astype(np.float64)          # (Nbody,3,3) body frame [kg m^2]
     r_max = np.array([np.linalg.norm(b.half_extents) for b in cp.bodies])
     rows = []
     while sim.time() < scene.solver.t_end - 1e-9:
-        st.vmax.zero_()
+        w_.vmax.zero_()
         sim.advance(20)
         sim.check_health()
         r = cp.sync_rows(sim.time())
@@ -168,8 +168,8 @@ def test_surge_on_the_wall_has_no_spurious_spike(hold):
         ke_b = sum(0.5 * cp.mass[k] * v[k] @ v[k] + 0.5 * w[k] @ (R[k] @ inertia[k] @ R[k].T) @ w[k]
                    for k in range(cp.nb))
         tiles = [k for k, b in enumerate(cp.bodies) if b.kind == "tile"]
-        rows.append((sim.time(), float(st.vmax.numpy()[0]), np.max(np.linalg.norm(v, axis=1)
-                     + np.linalg.norm(w, axis=1) * r_max), ke_b, kinetic_energy(sim.model, st),
+        rows.append((sim.time(), float(w_.vmax.numpy()[0]), np.max(np.linalg.norm(v, axis=1)
+                     + np.linalg.norm(w, axis=1) * r_max), ke_b, kinetic_energy(sim.model, sim.state),
                      np.linalg.norm(r["force_mean"][tiles].sum(axis=0))))
     wp.synchronize()
     t, v_fluid, v_tile, ke_b, ke_f, F = (np.array(c) for c in zip(*rows))

@@ -38,8 +38,8 @@ breaking exact momentum exchange); substeps only refine the contact / joint dyna
 
 Limits: Newton's step takes dt on the host (``needs_host_dt``). With the dt held over each chunk of
 steps between syncs (solver.dt_hold, lavastruct/stepper.py; on by default for coupled scenes on
-CUDA) the host value ``host_dt`` is that dt and the coupled step is captured in a CUDA graph;
-otherwise ``correct`` reads state.dt (one float) per step and the step is not captured. Dummy boundaries
+CUDA) the host value (the solver's ``dt_host``) is that dt and the coupled step is captured in a CUDA
+graph; otherwise ``correct`` reads work.dt (one float) per step and the step is not captured. Dummy boundaries
 extrapolate wall pressure with gravity only (no body-acceleration term of Adami et al. eq. 27).
 """
 
@@ -60,10 +60,10 @@ from . import kernels as K
 class NewtonCoupling(Extension):
     needs_host_dt = True
 
-    def __init__(self, model, state):
+    def __init__(self, model, state, work):
         import newton
 
-        self.model, self.state = model, state
+        self.model, self.work = model, work
         scene = model.scene
         c = scene.coupling
         self.cfg = c
@@ -74,8 +74,6 @@ class NewtonCoupling(Extension):
         self.nbb = model.n_body_particles
         self.start = model.body_start
         self.relax = float(c.relaxation)
-        #: [s] the dt held over the current chunk of steps (lavastruct/stepper.py), or None: read state.dt
-        self.host_dt: float | None = None
         self.substeps = int(c.substeps)
 
         builder = newton.ModelBuilder(gravity=tuple(float(g) for g in scene.gravity))
@@ -166,9 +164,9 @@ class NewtonCoupling(Extension):
         self._init_records()
         self.joint_enabled = self.nm.joint_enabled if self.nm.joint_enabled is not None else \
             wp.zeros(1, dtype=wp.bool, device=dev)
-        # initial placement (pose at t = 0) into both stages
+        # initial placement (pose at t = 0) into the State at t = 0 and the Workspace's stage n*
         self._place(self.s0.body_q, state.x, state.v)
-        self._place(self.s0.body_q, state.xh, state.vh)
+        self._place(self.s0.body_q, work.xh, work.vh)
 
     def _init_records(self):
         """Device accumulators of the load records between host syncs (reset in sync_rows), per
@@ -189,16 +187,17 @@ class NewtonCoupling(Extension):
         self.wall_peak_mag = wp.full(1, -1.0, dtype=float, device=dev)
         self.wall_peak_t = wp.zeros(1, dtype=wp.float64, device=dev)
 
-    def _record(self):
-        """Every step, right after body_apply (device only: capturable, no host read)."""
-        m, st = self.model, self.state
+    def _record(self, t):
+        """Every step, right after body_apply (device only: capturable, no host read); t [s] (1,) the time
+        the step reaches (state_out.t)."""
+        m, w = self.model, self.work
         wp.launch(K.body_record, dim=self.nb, device=m.device,
-                  inputs=[self.F, self.T_com, self.T_base, st.dt, st.t],
+                  inputs=[self.F, self.T_com, self.T_base, w.dt, t],
                   outputs=[self.sum_F, self.sum_Tc, self.sum_Tb, self.sum_dt, self.peak_F, self.peak_mag,
                            self.peak_t])
         if self.n_tiles:
             wp.launch(K.wall_record, dim=1, device=m.device,
-                      inputs=[self.F, self.is_tile, self.nb, st.dt, st.t],
+                      inputs=[self.F, self.is_tile, self.nb, w.dt, t],
                       outputs=[self.wall_peak_F, self.wall_peak_mag, self.wall_peak_t])
 
     def _reset_records(self):
@@ -272,61 +271,62 @@ class NewtonCoupling(Extension):
                   outputs=[x, v, m.v_wall, m.wall_nd])
 
     def predict(self, solver):
-        m, st = self.model, self.state
+        m, w = self.model, self.work
         wp.launch(K.body_half_pose, dim=self.nb, device=m.device,
-                  inputs=[self.s0.body_q, self.s0.body_qd, self.nm.body_com, st.dt, 0.5], outputs=[self.half_pose])
-        self._place(self.half_pose, st.xh, st.vh)
+                  inputs=[self.s0.body_q, self.s0.body_qd, self.nm.body_com, w.dt, 0.5], outputs=[self.half_pose])
+        self._place(self.half_pose, w.xh, w.vh)
 
     def after_rates(self, solver, stage: int):
         if stage != 1:
             return
-        m, st = self.model, self.state
+        m, w = self.model, self.work
         x, v, rho, p = solver.stage_arrays(1)
         visc = 1 if (solver.name == "explicit" and getattr(solver, "viscous", 0)) else 0
         wp.launch(K.body_loads, dim=self.nbb, device=m.device,
-                  inputs=[solver.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, st.mu, self.start, visc],
+                  inputs=[solver.grid.id, m.params, x, v, rho, p, m.mass, m.kind, solver.state_in.active, w.mu,
+                          self.start, visc],
                   outputs=[self.body_force])
 
     def correct(self, solver):
-        m, st = self.model, self.state
+        m, w, so = self.model, self.work, solver.state_out
         dev = m.device
         if solver.name == "semi_implicit" and getattr(solver, "viscous", False):
             lin = solver.linear
             implicit = 1 if getattr(lin, "implicit_walls", False) else 0
-            known, sb = (lin.known, self._sb) if implicit else (st.vh, st.vh)
+            known, sb = (lin.known, self._sb) if implicit else (w.vh, w.vh)
             if implicit:  # the mirrored wall velocity of the corrector solve, from u^(n+1)
                 from ..sph import viscous_implicit as VI
 
                 wp.launch(VI.wall_mirror_apply, dim=m.n, device=dev,
-                          inputs=[lin.bcols, lin.bvals, lin.bcount, lin.k_b, m.kind, st.v], outputs=[self._sb])
+                          inputs=[lin.bcols, lin.bvals, lin.bcount, lin.k_b, m.kind, so.v], outputs=[self._sb])
             wp.launch(K.body_viscous_implicit, dim=self.nbb, device=dev,
-                      inputs=[solver.grid.id, m.params, st.xh, st.rhoh, m.mass, m.kind, st.active, st.mu, st.v, st.vh,
-                              implicit, known, sb, self.start],
+                      inputs=[solver.grid.id, m.params, w.xh, w.rhoh, m.mass, m.kind, solver.state_in.active, w.mu,
+                              so.v, w.vh, implicit, known, sb, self.start],
                       outputs=[self.body_force])
         self.F.zero_()
         self.T_com.zero_()
         self.T_base.zero_()
         wp.launch(K.body_reduce, dim=self.nbb, device=dev,
-                  inputs=[self.body_force, st.xh, st.ph, self.body_of, self.start, self.half_pose, self.nm.body_com,
+                  inputs=[self.body_force, w.xh, w.ph, self.body_of, self.start, self.half_pose, self.nm.body_com,
                           self.base_point, m.params],
                   outputs=[self.F, self.T_com, self.T_base, self.p_max])
         wp.launch(K.body_apply, dim=self.nb, device=dev,
-                  inputs=[self.F, self.T_com, self.relax, st.dt, self.dynamic, self.f_ext, self.joint,
+                  inputs=[self.F, self.T_com, self.relax, w.dt, self.dynamic, self.f_ext, self.joint,
                           self.break_force],
                   outputs=[self.F_app, self.T_app, self.impulse, self.released, self.joint_enabled,
                            self.s0.body_f, self.s1.body_f])
-        self._record()
+        self._record(so.t)
         # Newton takes dt on the host: the chunk's held dt (capturable), else one device read per step
-        self.advance_bodies(self.host_dt if self.host_dt is not None else float(st.dt.numpy()[0]))
+        self.advance_bodies(solver.dt_host if solver.dt_host is not None else float(w.dt.numpy()[0]))
         wp.launch(K.body_status, dim=self.nb, device=dev,
                   inputs=[self.s0.body_q, self.nm.body_com, self.com0, self.quat0, self.up, self.slide,
                           self.lift, self.cos_topple, self.released], outputs=[self.status])
-        self._place(self.s0.body_q, st.x, st.v)
+        self._place(self.s0.body_q, so.x, so.v)
 
     def advance_bodies(self, dt: float):
         """Newton advances the bodies by dt [s] in ``substeps`` XPBD substeps (collisions redetected each
-        substep) under the wrench last written to body_f. A frozen step (state.dt = 0: the time step
-        collapsed below solver.dt_min, sph/fluid.py compute_dt) leaves the bodies where they are: dt = 0
+        substep) under the wrench last written to body_f. A frozen step (the time step
+        collapsed below solver.dt_min, sph/fluid.py compute_dt: work.dt = 0) leaves the bodies where they are: dt = 0
         from the host returns at once; with a held host dt Newton is stepped, and body_keep_if_frozen puts
         the bodies back where the step started."""
         if not dt > 0.0:
@@ -342,7 +342,7 @@ class NewtonCoupling(Extension):
             wp.launch(K.body_copy_state, dim=self.nb, device=dev, inputs=[self.s1.body_q, self.s1.body_qd],
                       outputs=[self.s0.body_q, self.s0.body_qd])
         wp.launch(K.body_keep_if_frozen, dim=self.nb, device=dev,
-                  inputs=[self.state.dt, self.saved_q, self.saved_qd], outputs=[self.s0.body_q, self.s0.body_qd])
+                  inputs=[self.work.dt, self.saved_q, self.saved_qd], outputs=[self.s0.body_q, self.s0.body_qd])
 
     # -- host side (syncs, output) ---------------------------------------------------------
     def poses(self) -> np.ndarray:
@@ -395,7 +395,7 @@ class NewtonCoupling(Extension):
                     peak_t=self.peak_t.numpy(), wall_peak_F=self.wall_peak_F.numpy(),
                     wall_peak_mag=self.wall_peak_mag.numpy(), wall_peak_t=self.wall_peak_t.numpy())
 
-    def restore(self, arrays: dict):
+    def restore(self, arrays: dict, state):
         """Load a checkpoint's rigid-body state (the arrays of checkpoint_arrays) back into Newton's state
         (body_q, body_qd in both states, joint_enabled) and the coupling's device arrays; the body
         particles are then placed from the restored poses (lavastruct run --resume)."""
@@ -411,7 +411,7 @@ class NewtonCoupling(Extension):
         for name in ("F_app", "T_app", "impulse", "released", "status", "sum_F", "sum_Tc", "sum_Tb", "sum_dt",
                      "peak_F", "peak_mag", "peak_t", "wall_peak_F", "wall_peak_mag", "wall_peak_t"):
             put(getattr(self, name), name)
-        self._place(self.s0.body_q, self.state.x, self.state.v)
+        self._place(self.s0.body_q, state.x, state.v)
 
     def frame_arrays(self, state) -> dict:
         s = self.start

@@ -148,14 +148,16 @@ class RunWriter:
         self.f.create_dataset(f"{Boundary.GROUP}/{Boundary.X}", data=x[self.model.n_fluid:].astype(Boundary.X.dtype))
         self.f.flush()
 
-    def write_frame(self, state, t: float, step: int, dt: float, with_boundary: bool = False,
+    def write_frame(self, state, work, t: float, step: int, dt: float, with_boundary: bool = False,
                     extra: dict | None = None) -> int:
+        """One frame of ``state`` (model.State) and the Workspace ``work``'s fields (mu, the effects' work
+        fields): the fluid rows of every field not in Frames.NOT_STORED."""
         nf = self.model.n_fluid
         g = self.frames.create_group(frame_key(self.n_frames))
         g.attrs[Frames.T] = t
         g.attrs[Frames.STEP] = step
         g.attrs[Frames.DT] = dt
-        for name, arr in state.fields().items():
+        for name, arr in (state.fields() | work.fields()).items():
             if name in Frames.NOT_STORED:
                 continue
             data = arr.numpy()[:nf]
@@ -303,11 +305,12 @@ class RunWriter:
             self.f = None
 
 
-def write_checkpoint(path: Path, state, t: float, step: int, dt: float, bodies: dict | None = None,
+def write_checkpoint(path: Path, state, work, t: float, step: int, dt: float, bodies: dict | None = None,
                      arrays: dict | None = None, run: dict | None = None, scene: str | None = None):
     """The full state (``io/layout.py`` Checkpoint), written atomically: to a temporary file, fsync'ed,
     renamed over ``path`` (and the directory fsync'ed), so a crash or a kill while writing leaves the
-    previous checkpoint. Root: Checkpoint.STATE and the effects' fields (state.extra); /more: ``arrays``
+    previous checkpoint. Root: Checkpoint.STATE (from the State ``state``, mu from the Workspace ``work``)
+    and the effects' fields (state.extra and work.extra); /more: ``arrays``
     (the rest of what a step depends on, Simulation._checkpoint); /bodies: the rigid-body state of the
     coupling (``NewtonCoupling.checkpoint_arrays``). Attrs: t [s], step, dt [s], run (JSON of the
     host counters of the run loop and of result.h5), scene (JSON of the resolved scene)."""
@@ -324,8 +327,8 @@ def write_checkpoint(path: Path, state, t: float, step: int, dt: float, bodies: 
         if scene is not None:
             f.attrs[C.SCENE] = scene
         for name in C.STATE:
-            f.create_dataset(name, data=getattr(state, name).numpy())
-        for name, arr in state.extra.items():
+            f.create_dataset(name, data=getattr(state if hasattr(state, name) else work, name).numpy())
+        for name, arr in (state.extra | work.extra).items():
             f.create_dataset(name, data=arr.numpy())
         if arrays:
             g = f.create_group(C.MORE)

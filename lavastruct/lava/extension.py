@@ -54,6 +54,11 @@ def initial_temperature(model) -> np.ndarray:
     return T
 
 
+def stage_temperature(solver, stage: int):
+    """T [K] float32 (N,) of the stage: the step's state_in (instant n) or the Workspace's T_half (n*)."""
+    return solver.state_in.extra["T"] if stage == 0 else solver.work.extra["T_half"]
+
+
 def _per_particle(model, fluid_value, solid_value) -> np.ndarray:
     sc = model.scene
     reg = np.asarray(model.region)
@@ -64,8 +69,8 @@ def _per_particle(model, fluid_value, solid_value) -> np.ndarray:
 
 
 class HeatExtension(Extension):
-    def __init__(self, model, state):
-        self.model, self.state = model, state
+    def __init__(self, model, state, work):
+        self.model, self.work = model, work
         sc, dev = model.scene, model.device
         h = sc.heat
         names = model.plan.names
@@ -74,8 +79,8 @@ class HeatExtension(Extension):
         self.uses_thermal_dt = self.conduction
         T0 = initial_temperature(model)
         state.extra["T"].assign(T0)
-        state.extra["T_half"].assign(T0)
-        state.extra["dTdt"].zero_()
+        work.extra["T_half"].assign(T0)
+        work.extra["dTdt"].zero_()
         mode = _per_particle(model, lambda: 0, lambda b: 1 if b.thermal == "fixed" else 2).astype(np.int32)
         self.mode = wp.array(mode, dtype=wp.int32, device=dev)
         self.T_fixed = wp.array(T0, dtype=float, device=dev)  # solids at fixed temperature keep these
@@ -91,41 +96,45 @@ class HeatExtension(Extension):
         self.inv_s_lat = float(1.0 / s_lat) if s_lat > 0 else 0.0
 
     def after_rates(self, solver, stage: int):
-        m, st, h = self.model, self.state, self.model.scene.heat
+        m, w, h = self.model, self.work, self.model.scene.heat
         x, v, rho, p = solver.stage_arrays(stage)
-        T = st.extra["T"] if stage == 0 else st.extra["T_half"]
+        active = solver.state_in.active
+        T = stage_temperature(solver, stage)
         if self.conduction:
             wp.launch(cond.heat_wall_temperature, dim=m.n, device=m.device,
-                      inputs=[solver.grid.id, m.params, x, m.kind, st.active, self.mode, m.wall_nd, self.T_fixed,
+                      inputs=[solver.grid.id, m.params, x, m.kind, active, self.mode, m.wall_nd, self.T_fixed,
                               solver.wet], outputs=[T])
             wp.launch(cond.heat_conduction_cleary_monaghan1999, dim=m.n, device=m.device,
-                      inputs=[solver.grid.id, m.params, x, rho, m.mass, m.kind, st.active, self.mode, T, self.k,
+                      inputs=[solver.grid.id, m.params, x, rho, m.mass, m.kind, active, self.mode, T, self.k,
                               self.rhoc, h.cp, self.vol_solid, 1 if stage == 0 else 0],
-                      outputs=[st.extra["dTdt"], st.dt_terms])
+                      outputs=[w.extra["dTdt"], w.dt_terms])
         if self.cooling:
             wp.launch(cool.heat_surface_cooling, dim=m.n, device=m.device,
-                      inputs=[solver.grid.id, m.params, x, rho, m.mass, m.kind, st.active, T, h.cp, self.vol_solid,
+                      inputs=[solver.grid.id, m.params, x, rho, m.mass, m.kind, active, T, h.cp, self.vol_solid,
                               self.c_cut, self.inv_s_lat, h.emissivity, h.h_c, h.T_air, 1 if self.conduction else 0],
-                      outputs=[st.extra["surface_area"], st.extra["dTdt"]])
+                      outputs=[w.extra["surface_area"], w.extra["dTdt"]])
 
     def predict(self, solver):
         if self.conduction or self.cooling:
-            m, st = self.model, self.state
+            m, w = self.model, self.work
             wp.launch(temperature.heat_predict, dim=m.n, device=m.device,
-                      inputs=[st.dt, st.extra["T"], st.extra["dTdt"]], outputs=[st.extra["T_half"]])
+                      inputs=[w.dt, solver.state_in.extra["T"], w.extra["dTdt"]], outputs=[w.extra["T_half"]])
 
     def correct(self, solver):
+        m, w = self.model, self.work
         if self.conduction or self.cooling:
-            m, st = self.model, self.state
             wp.launch(temperature.heat_correct, dim=m.n, device=m.device,
-                      inputs=[st.dt, st.extra["T"], st.extra["dTdt"]])
+                      inputs=[w.dt, solver.state_in.extra["T"], w.extra["dTdt"]],
+                      outputs=[solver.state_out.extra["T"]])
+        else:  # T only sets the viscosity (VFT / Arrhenius): it is carried over unchanged
+            wp.copy(solver.state_out.extra["T"], solver.state_in.extra["T"])
 
 
 class TemperatureViscosity(Extension):
     """mu = law(T) (VFT or Arrhenius), capped."""
 
-    def __init__(self, model, state):
-        self.model, self.state = model, state
+    def __init__(self, model, state, work):
+        self.model, self.work = model, work
         v = model.scene.material.viscosity
         self.law = v.law
         self.cap = viscosity_cap(model.scene)
@@ -138,11 +147,11 @@ class TemperatureViscosity(Extension):
         self.update(state.extra["T"])  # initial viscosity (construction time)
 
     def update(self, T):
-        m, st = self.model, self.state
-        wp.launch(self.kernel, dim=m.n, device=m.device, inputs=[T, m.kind, *self.args], outputs=[st.mu])
+        m = self.model
+        wp.launch(self.kernel, dim=m.n, device=m.device, inputs=[T, m.kind, *self.args], outputs=[self.work.mu])
 
     def before_rates(self, solver, stage: int):
-        self.update(self.state.extra["T"] if stage == 0 else self.state.extra["T_half"])
+        self.update(stage_temperature(solver, stage))
 
 
 def isothermal_fluid_temperature(scene) -> float:
@@ -159,8 +168,8 @@ class YieldViscosity(Extension):
     or Dragoni (1989) tau_y(T): per particle from the stage's T when heat.temperature is active, else
     evaluated once here at the fluid's initial temperature (no temperature field is allocated)."""
 
-    def __init__(self, model, state):
-        self.model, self.state = model, state
+    def __init__(self, model, state, work):
+        self.model, self.work = model, work
         v = model.scene.material.viscosity
         self.K_const = float(constant_viscosity(model.scene)) if v.law == "constant" else 0.0
         n = 1.0 if v.yield_law == "bingham" else float(v.flow_index)
@@ -178,14 +187,12 @@ class YieldViscosity(Extension):
         self.law_args = [int(self.tau_law), *law]
 
     def before_rates(self, solver, stage: int):
-        m, st = self.model, self.state
+        m, w = self.model, self.work
         x, v, rho, p = solver.stage_arrays(stage)
-        gd = st.extra["strain_rate"]
-        T = None
-        if self.per_particle:
-            T = st.extra["T"] if stage == 0 else st.extra["T_half"]
+        gd = w.extra["strain_rate"]
+        T = stage_temperature(solver, stage) if self.per_particle else None
         wp.launch(yield_papanastasiou1987.rheology_strain_rate, dim=m.n, device=m.device,
-                  inputs=[solver.grid.id, m.params, x, v, rho, m.mass, m.kind, st.active], outputs=[gd])
+                  inputs=[solver.grid.id, m.params, x, v, rho, m.mass, m.kind, solver.state_in.active], outputs=[gd])
         wp.launch(yield_papanastasiou1987.rheology_papanastasiou1987, dim=m.n, device=m.device,
-                  inputs=[gd, m.kind, *self.args, T, *self.law_args], outputs=[st.mu])
+                  inputs=[gd, m.kind, *self.args, T, *self.law_args], outputs=[w.mu])
 

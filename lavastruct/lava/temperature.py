@@ -15,6 +15,8 @@ def heat_predict(dt: wp.array(dtype=float), T: wp.array(dtype=float), dTdt: wp.a
 
 
 @wp.kernel
-def heat_correct(dt: wp.array(dtype=float), T: wp.array(dtype=float), dTdt: wp.array(dtype=float)):
+def heat_correct(dt: wp.array(dtype=float), T: wp.array(dtype=float), dTdt: wp.array(dtype=float),
+                 T_out: wp.array(dtype=float)):
+    """T_out = T + dT/dt^(n*) dt, state_in -> state_out (every particle; dT/dt = 0 where T is fixed)."""
     i = wp.tid()
-    T[i] = T[i] + dTdt[i] * dt[0]
+    T_out[i] = T[i] + dTdt[i] * dt[0]

@@ -1,9 +1,11 @@
 """GPUSPH's second-order predictor-corrector, explicit and semi-implicit (Zago et al. 2018).
 
-Both solvers share one contract, ``step(state)``: advance ``state`` by one adaptive time
-step, launching kernels only (no allocation, no host read), so that a step can be captured
-in a CUDA graph. The time step lives on the device (``state.dt``), chosen from the rates at
-instant n.
+Both solvers share one contract, Newton's: ``step(state_in, state_out, dt=None)`` reads the State at
+t^n and writes every element of the State at t^(n+1) (model.State; the caller swaps the two), launching
+kernels only (no allocation, no host read), so that a step can be captured in a CUDA graph. What a step
+computes besides the solution (the stage n*, rates, viscosity, dt, health) is the run's
+model.Workspace, shared by the solvers. The time step lives on the device (``work.dt``): chosen from the
+rates at instant n (``dt=None``), or the host value ``dt`` held over a chunk of steps (stepper.py).
 
 Explicit (source, "The Explicit integration scheme"):
   1) a^n;  2) x* = x^n + u^n dt/2, u* = u^n + a^n dt/2;  3) a^(n*);
@@ -31,14 +33,17 @@ class Extension:
     """A runtime effect plugged into a step (heat, variable rheology, body coupling, ...).
 
     Every hook only launches kernels (no allocation, no host read). ``stage`` is 0 at instant n
-    and 1 at n*; ``solver.stage_arrays(stage)`` gives that stage's (x, v, rho, p). Hooks:
+    and 1 at n*; ``solver.stage_arrays(stage)`` gives that stage's (x, v, rho, p); during a step
+    ``solver.state_in`` / ``solver.state_out`` are the States it reads and writes, ``solver.work`` the
+    Workspace, ``solver.dt_host`` the held host dt (None: adaptive). Hooks:
       before_rates(solver, stage)  after the boundary pass, before the fluid rates
                                    (e.g. viscosity from temperature; body particles placed)
       after_rates(solver, stage)   after the fluid rates (e.g. conduction rates, loads on bodies;
                                    a thermal dt limit goes to state.dt_terms[3] at stage 0)
-      predict(solver)              after the predictor (half-step of own fields)
-      correct(solver)              after the corrector (full step of own fields, body update)
-    ``uses_thermal_dt`` makes compute_dt apply the C4 condition.
+      predict(solver)              after the predictor (half-step of own fields, into the Workspace)
+      correct(solver)              after the corrector (own fields of state_out, body update)
+    ``uses_thermal_dt`` makes compute_dt apply the C4 condition. Constructed as ``cls(model, state,
+    work)`` with the State at t = 0 (initial values of advanced fields are set there).
     """
 
     uses_thermal_dt = False
@@ -55,9 +60,9 @@ class Extension:
 class _Base:
     name = "base"
 
-    def __init__(self, model, state, extensions=()):
+    def __init__(self, model, work, extensions=()):
         self.model = model
-        self.state = state
+        self.work = work
         self.extensions = list(extensions)
         s = model.scene.solver
         self.cfl = s.cfl
@@ -74,25 +79,41 @@ class _Base:
         # with solver.skip_dry_boundary = false every particle stays wet (no skipping)
         self.skip_dry = skips_dry_boundary(model.scene)
         self.wet = wp.ones(model.n, dtype=wp.int32, device=model.device)
+        #: the States of the step being launched (set by step(); read by the effects' hooks)
+        self.state_in = self.state_out = None
+        #: [s] the host dt of the step being launched, None when adaptive (the body coupling steps Newton with it)
+        self.dt_host = None
+
+    def _start(self, state_in, state_out, dt):
+        """Bind the step's States and dt: the device takes ``dt`` [s] (held) or its own limit (None)."""
+        self.state_in, self.state_out, self.dt_host = state_in, state_out, dt
+        self.work.dt_hold.fill_(0.0 if dt is None else float(dt))
+        wp.launch(F.reset_dt_terms, dim=4, device=self.model.device, inputs=[self.work.dt_terms])
 
     def stage_arrays(self, stage: int):
-        st = self.state
-        return (st.x, st.v, st.rho, st.p) if stage == 0 else (st.xh, st.vh, st.rhoh, st.ph)
+        """(x, v, rho, p) of stage 0 (state_in, instant n) or 1 (the Workspace's n*)."""
+        if stage == 0:
+            st = self.state_in
+            return st.x, st.v, st.rho, st.p
+        w = self.work
+        return w.xh, w.vh, w.rhoh, w.ph
 
-    def _rates(self, x, v, rho, p, include_viscosity: int, want_dt: int):
-        m, st = self.model, self.state
-        stage = 0 if want_dt else 1
+    def _rates(self, stage: int, include_viscosity: int):
+        m, w = self.model, self.work
+        x, v, rho, p = self.stage_arrays(stage)
+        active = self.state_in.active
+        want_dt = 1 if stage == 0 else 0
         self.grid.build(x, self.cell)
         if self.skip_dry:
             self.wet.zero_()
             wp.launch(F.mark_wet, dim=m.n, device=m.device,
-                      inputs=[self.grid.id, m.params, x, m.kind, st.active, m.support * (1.0 + 1e-4)],
+                      inputs=[self.grid.id, m.params, x, m.kind, active, m.support * (1.0 + 1e-4)],
                       outputs=[self.wet])
         if self.boundary_pass:
             # specialised per scene: dummy pressure, no-slip rule, bodies (absent terms are not compiled)
             boundary_state = F.make_boundary_state(bool(self.dummy), int(self.noslip), m.n_body_particles > 0)
             wp.launch(boundary_state, dim=m.n, device=m.device,
-                      inputs=[self.grid.id, m.params, x, v, rho, p, m.kind, st.active, m.v_wall, m.wall_nd,
+                      inputs=[self.grid.id, m.params, x, v, rho, p, m.kind, active, m.v_wall, m.wall_nd,
                               m.body_start, self.wet])
         for e in self.extensions:
             e.before_rates(self, stage)
@@ -100,47 +121,63 @@ class _Base:
         fluid_rates = F.make_fluid_rates(bool(include_viscosity), int(m.params.diffusion), bool(want_dt),
                                          bool(m.dynamic_boundary))
         wp.launch(fluid_rates, dim=m.n, device=m.device,
-                  inputs=[self.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, st.mu, m.v_wall,
+                  inputs=[self.grid.id, m.params, x, v, rho, p, m.mass, m.kind, active, w.mu, m.v_wall,
                           m.body_start, self.wet],
-                  outputs=[st.a, st.drho, st.dt_terms])
+                  outputs=[w.a, w.drho, w.dt_terms])
         for e in self.extensions:
             e.after_rates(self, stage)
 
     def _choose_dt(self, use_viscous: int):
-        m, st, c = self.model, self.state, self.cfl
+        m, w, c = self.model, self.work, self.cfl
         s = m.scene.solver
+        si, so = self.state_in, self.state_out
         wp.launch(F.compute_dt, dim=1, device=m.device,
-                  inputs=[st.dt_terms, c.C1, c.C2, c.C3, c.C4, use_viscous, self.use_thermal, s.dt_max, s.dt_min,
-                          st.dt_hold],
-                  outputs=[st.dt, st.t, st.step, st.dt_log, st.health])
+                  inputs=[w.dt_terms, c.C1, c.C2, c.C3, c.C4, use_viscous, self.use_thermal, s.dt_max, s.dt_min,
+                          w.dt_hold, si.t, si.step],
+                  outputs=[w.dt, so.t, so.step, w.dt_log, w.health])
 
-    def _begin(self):
-        st = self.state
-        wp.launch(F.reset_dt_terms, dim=4, device=self.model.device, inputs=[st.dt_terms])
+    def _predict(self):
+        m, w, si = self.model, self.work, self.state_in
+        wp.launch(F.predictor, dim=m.n, device=m.device,
+                  inputs=[m.params, w.dt, si.x, si.v, si.rho, w.a, w.drho, m.kind, si.active, m.dynamic_boundary],
+                  outputs=[w.xh, w.vh, w.rhoh, w.ph])
+        for e in self.extensions:
+            e.predict(self)
 
     def _end(self):
-        m, st = self.model, self.state
+        m, w, so = self.model, self.work, self.state_out
+        for e in self.extensions:
+            e.correct(self)
         wp.launch(F.wrap_and_check, dim=m.n, device=m.device,
-                  inputs=[m.params, st.x, st.v, st.rho, m.kind, st.active, m.v_limit], outputs=[st.health, st.vmax])
+                  inputs=[m.params, so.x, so.v, so.rho, m.kind, so.active, m.v_limit], outputs=[w.health, w.vmax])
+        self.state_in = self.state_out = None
 
-    def estimate_dt(self) -> tuple[float, float]:
-        """(explicit, semi-implicit) dt [s] the state allows now: one rates pass at instant n with the
+    def evaluate_rates(self, state, viscosity: int = 1):
+        """The rates at instant n of ``state`` into the Workspace (a, drho, dt_terms, the effects' rates and
+        viscosity), with (1) or without (0) the explicit viscous term; advances nothing. For diagnostics and
+        tests, not inside a step."""
+        self._start(state, state, None)
+        self._rates(0, viscosity)
+        self.state_in = self.state_out = None
+
+    def estimate_dt(self, state) -> tuple[float, float]:
+        """(explicit, semi-implicit) dt [s] ``state`` allows now: one rates pass at instant n with the
         explicit viscous term (the effects' hooks set viscosity and the thermal limit), then the
         limits with and without the viscous one (GPUSPH's conditions, sph/fluid.py compute_dt). Reads
         the device back: for ``lavastruct validate``, not inside a step. Advances nothing (the state's
-        t and step counter are restored)."""
-        st = self.state
-        t, step = st.t.numpy().copy(), st.step.numpy().copy()
-        self._begin()
-        self._rates(st.x, st.v, st.rho, st.p, 1, 1)
+        t and step counter are written back unchanged)."""
+        t, step = state.t.numpy().copy(), state.step.numpy().copy()
+        self._start(state, state, None)
+        self._rates(0, 1)
         self._choose_dt(1)
-        st.t.assign(t)
-        st.step.assign(step)
+        self.state_in = self.state_out = None
+        state.t.assign(t)
+        state.step.assign(step)
         return self.predicted_dt(viscous=True), self.predicted_dt(viscous=False)
 
     def predicted_dt(self, viscous: bool) -> float:
         """The dt the last step's rates allow with (explicit) or without the viscous limit (host read)."""
-        log = self.state.dt_log.numpy()
+        log = self.work.dt_log.numpy()
         s = self.model.scene.solver
         d = min(log[1], log[2], s.dt_max)
         if viscous:
@@ -151,78 +188,69 @@ class _Base:
 class ExplicitSolver(_Base):
     name = "explicit"
 
-    def __init__(self, model, state, extensions=()):
-        super().__init__(model, state, extensions)
+    def __init__(self, model, work, extensions=()):
+        super().__init__(model, work, extensions)
         self.viscous = 1 if model.plan.has("viscosity.morris1997") else 0
 
-    def step(self, state=None):
-        m, st = self.model, self.state
-        self._begin()
-        self._rates(st.x, st.v, st.rho, st.p, self.viscous, 1)
+    def step(self, state_in, state_out, dt: float | None = None):
+        m, w = self.model, self.work
+        self._start(state_in, state_out, dt)
+        self._rates(0, self.viscous)
         self._choose_dt(self.viscous)
-        wp.launch(F.predictor, dim=m.n, device=m.device,
-                  inputs=[m.params, st.dt, st.x, st.v, st.rho, st.a, st.drho, m.kind, st.active, m.dynamic_boundary],
-                  outputs=[st.xh, st.vh, st.rhoh, st.ph])
-        for e in self.extensions:
-            e.predict(self)
-        self._rates(st.xh, st.vh, st.rhoh, st.ph, self.viscous, 0)
+        self._predict()
+        self._rates(1, self.viscous)
+        si, so = state_in, state_out
         wp.launch(F.corrector_explicit, dim=m.n, device=m.device,
-                  inputs=[m.params, st.dt, st.x, st.v, st.rho, st.p, st.a, st.drho, m.kind, st.active,
-                          m.dynamic_boundary])
-        for e in self.extensions:
-            e.correct(self)
+                  inputs=[m.params, w.dt, si.x, si.v, si.rho, si.p, si.active, w.a, w.drho, m.kind,
+                          m.dynamic_boundary], outputs=[so.x, so.v, so.rho, so.p, so.active])
         self._end()
 
 
 class SemiImplicitSolver(_Base):
     name = "semi_implicit"
 
-    def __init__(self, model, state, extensions=()):
-        super().__init__(model, state, extensions)
-        self.linear = ViscousSolver(model, state.active, model.scene.solver.linear, wet=self.wet)
+    def __init__(self, model, work, extensions=()):
+        super().__init__(model, work, extensions)
+        self.linear = ViscousSolver(model, model.scene.solver.linear, wet=self.wet)
         self.v_new = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.rhs = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.viscous = model.plan.has("viscosity.morris1997")
 
-    def step(self, state=None):
-        m, st = self.model, self.state
-        self._begin()
+    def step(self, state_in, state_out, dt: float | None = None):
+        m, w, si, so = self.model, self.work, state_in, state_out
+        warm = m.scene.solver.linear.warm_start
+        self._start(state_in, state_out, dt)
         # 1) inviscid rates at n (grid built on x^n)
-        self._rates(st.x, st.v, st.rho, st.p, 0, 1)
+        self._rates(0, 0)
         self._choose_dt(0)
         # 2) x*, rho*, and u* = u^n + a_bar dt/2 as the right-hand side, solved in place
-        wp.launch(F.predictor, dim=m.n, device=m.device,
-                  inputs=[m.params, st.dt, st.x, st.v, st.rho, st.a, st.drho, m.kind, st.active, m.dynamic_boundary],
-                  outputs=[st.xh, st.vh, st.rhoh, st.ph])
-        for e in self.extensions:
-            e.predict(self)
+        self._predict()
         if self.viscous:
-            wp.copy(self.v_new, st.vh)  # the right-hand side
-            if m.scene.solver.linear.warm_start:
-                wp.copy(st.vh, st.v)
-            self.linear.solve(self.grid, st.x, st.rho, st.mu, st.v, st.dt, 0.5, self.v_new, st.vh)
+            wp.copy(self.v_new, w.vh)  # the right-hand side
+            if warm:
+                wp.copy(w.vh, si.v)
+            self.linear.solve(self.grid, si.x, si.rho, w.mu, si.v, si.active, w.dt, 0.5, self.v_new, w.vh)
         # 3) inviscid rates at n*
-        self._rates(st.xh, st.vh, st.rhoh, st.ph, 0, 0)
+        self._rates(1, 0)
         # 4) u^(n+1) from (I - dt V*) u = u^n + a_bar* dt, then trapezoidal positions
-        wp.launch(F.explicit_rhs, dim=m.n, device=m.device, inputs=[st.dt, 1.0, st.v, st.a, m.kind],
+        wp.launch(F.explicit_rhs, dim=m.n, device=m.device, inputs=[w.dt, 1.0, si.v, w.a, m.kind],
                   outputs=[self.v_new])
         if self.viscous:
             wp.copy(self.rhs, self.v_new)
-            if m.scene.solver.linear.warm_start:
-                wp.copy(self.v_new, st.vh)
-            self.linear.solve(self.grid, st.xh, st.rhoh, st.mu, st.vh, st.dt, 1.0, self.rhs, self.v_new)
+            if warm:
+                wp.copy(self.v_new, w.vh)
+            self.linear.solve(self.grid, w.xh, w.rhoh, w.mu, w.vh, si.active, w.dt, 1.0, self.rhs, self.v_new)
         wp.launch(F.corrector_semi_implicit, dim=m.n, device=m.device,
-                  inputs=[m.params, st.dt, st.x, st.v, self.v_new, st.rho, st.p, st.drho, m.kind, st.active,
-                          m.dynamic_boundary])
-        for e in self.extensions:
-            e.correct(self)
+                  inputs=[m.params, w.dt, si.x, si.v, si.rho, si.p, si.active, self.v_new, w.drho, m.kind,
+                          m.dynamic_boundary], outputs=[so.x, so.v, so.rho, so.p, so.active])
         self._end()
 
 
-def make_extensions(model, state) -> list:
+def make_extensions(model, state, work) -> list:
     """The runtime extensions of the scene's active effects (in plan order), built once and shared by
-    the solvers. Each effect's class is named in the effect table (lavastruct/effects.py ``runtime``)
-    and imported only here, only when the effect is active (Newton only for scenes with bodies)."""
+    the solvers; ``state`` is the State at t = 0 (initial values), ``work`` the run's Workspace. Each
+    effect's class is named in the effect table (lavastruct/effects.py ``runtime``) and imported only
+    here, only when the effect is active (Newton only for scenes with bodies)."""
     from ..effects import runtime_class
 
     out, built = [], {}
@@ -231,16 +259,18 @@ def make_extensions(model, state) -> list:
             continue
         cls = runtime_class(e)
         if cls not in built:  # one extension serves the effects that share a class (rheology laws)
-            built[cls] = cls(model, state)
+            built[cls] = cls(model, state, work)
             out.append(built[cls])
     return out
 
 
-def make_solver(model, state, scheme: str | None = None, extensions=None):
+def make_solver(model, state, work, scheme: str | None = None, extensions=None):
+    """The solver of ``scheme`` (default the scene's) on the run's Workspace ``work``; ``state`` (the State
+    at t = 0) initialises the effects when ``extensions`` is not given."""
     scheme = scheme or model.scene.solver.scheme
-    ext = make_extensions(model, state) if extensions is None else extensions
+    ext = make_extensions(model, state, work) if extensions is None else extensions
     if scheme == "explicit":
-        return ExplicitSolver(model, state, ext)
+        return ExplicitSolver(model, work, ext)
     if scheme == "semi_implicit":
-        return SemiImplicitSolver(model, state, ext)
+        return SemiImplicitSolver(model, work, ext)
     raise ValueError(f"unknown scheme {scheme!r}")

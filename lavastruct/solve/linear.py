@@ -47,11 +47,12 @@ class ViscousSolver:
     ``solve`` only launches kernels.
     """
 
-    def __init__(self, model, active, cfg, wet=None):
+    def __init__(self, model, cfg, wet=None):
         dev = model.device
         n = model.n
         self.model = model
-        self.active = active
+        #: int32 (N,) the active flags of the State being solved (set by ``solve``)
+        self.active = None
         #: int32 (N,) 1 for a particle with fluid within its support at the solve's stage (solver's
         #: fluid.mark_wet); dry wall particles skip the mirror's neighbour loop. None: all wet
         self.wet = wet if wet is not None else wp.ones(model.n, dtype=wp.int32, device=dev)
@@ -119,15 +120,16 @@ class ViscousSolver:
                       inputs=[grid.id, m.params, x, rho, m.mass, m.kind, self.active, mu, dt, theta,
                               self.wall_diag, u, w], outputs=[y, self.acc])
 
-    def solve(self, grid, x, rho, mu, v_known, dt, theta, b, u):
+    def solve(self, grid, x, rho, mu, v_known, active, dt, theta, b, u):
         """Solve in place: ``u`` holds the initial guess on entry and the solution on exit.
 
         grid: HashGrid built on ``x``; x [m], rho [kg/m^3], mu [Pa s] of the stage the operator
         is evaluated at; v_known [m/s] the stage's wall-particle velocities (used when walls are
-        lagged); dt [s] device array; theta [-] fraction of dt (1/2 predictor, 1 corrector);
-        b [m/s] right-hand side.
+        lagged); active int32 (N,) of the step's state_in; dt [s] device array; theta [-] fraction
+        of dt (1/2 predictor, 1 corrector); b [m/s] right-hand side.
         """
         m = self.model
+        self.active = active
         dev = m.device
         store = 1 if self.operator == "assembled" else 0
         if self.implicit_walls:

@@ -297,34 +297,61 @@ def predictor(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3
         rhoh[i] = rho[i]
 
 
+@wp.func
+def carry_density(i: int, rho: wp.array(dtype=float), p: wp.array(dtype=float), rho_out: wp.array(dtype=float),
+                  p_out: wp.array(dtype=float)):
+    """rho_out = rho, p_out = p (a particle whose density the step does not advance)."""
+    rho_out[i] = rho[i]
+    p_out[i] = p[i]
+
+
 @wp.kernel
 def corrector_explicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3),
                        v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float), p: wp.array(dtype=float),
-                       a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
-                       active: wp.array(dtype=wp.int32), dynamic_boundary: int):
-    """GPUSPH explicit step 4: x = x + (u + a* dt/2) dt, u = u + a* dt, rho = rho + drho* dt."""
+                       active: wp.array(dtype=wp.int32), a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float),
+                       kind: wp.array(dtype=wp.int32), dynamic_boundary: int, x_out: wp.array(dtype=wp.vec3),
+                       v_out: wp.array(dtype=wp.vec3), rho_out: wp.array(dtype=float), p_out: wp.array(dtype=float),
+                       active_out: wp.array(dtype=wp.int32)):
+    """GPUSPH explicit step 4, state_in -> state_out: x = x + (u + a* dt/2) dt, u = u + a* dt, rho = rho +
+    drho* dt; every element of the out arrays is written (particles the step does not move are copied)."""
     i = wp.tid()
     h = dt[0]
     if kind[i] == FLUID and active[i] != 0:
-        x[i] = x[i] + (v[i] + a[i] * (0.5 * h)) * h
-        v[i] = v[i] + a[i] * h
+        x_out[i] = x[i] + (v[i] + a[i] * (0.5 * h)) * h
+        v_out[i] = v[i] + a[i] * h
+    else:
+        x_out[i] = x[i]
+        v_out[i] = v[i]
+    active_out[i] = active[i]
     if kind[i] == FLUID or dynamic_boundary != 0:
-        advance_density(i, h, rho, drho, kind, P, rho, p)
+        advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
+    else:
+        carry_density(i, rho, p, rho_out, p_out)
 
 
 @wp.kernel
 def corrector_semi_implicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3),
-                            v: wp.array(dtype=wp.vec3), v_new: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
-                            p: wp.array(dtype=float), drho: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
-                            active: wp.array(dtype=wp.int32), dynamic_boundary: int):
-    """Semi-implicit step 4b: trapezoidal positions x = x + (u^n + u^(n+1)) dt/2, u = u^(n+1)."""
+                            v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float), p: wp.array(dtype=float),
+                            active: wp.array(dtype=wp.int32), v_new: wp.array(dtype=wp.vec3),
+                            drho: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), dynamic_boundary: int,
+                            x_out: wp.array(dtype=wp.vec3), v_out: wp.array(dtype=wp.vec3),
+                            rho_out: wp.array(dtype=float), p_out: wp.array(dtype=float),
+                            active_out: wp.array(dtype=wp.int32)):
+    """Semi-implicit step 4b, state_in -> state_out: trapezoidal positions x = x + (u^n + u^(n+1)) dt/2,
+    u = u^(n+1), rho = rho + drho* dt; every element of the out arrays is written."""
     i = wp.tid()
     h = dt[0]
     if kind[i] == FLUID and active[i] != 0:
-        x[i] = x[i] + (v[i] + v_new[i]) * (0.5 * h)
-        v[i] = v_new[i]
+        x_out[i] = x[i] + (v[i] + v_new[i]) * (0.5 * h)
+        v_out[i] = v_new[i]
+    else:
+        x_out[i] = x[i]
+        v_out[i] = v[i]
+    active_out[i] = active[i]
     if kind[i] == FLUID or dynamic_boundary != 0:
-        advance_density(i, h, rho, drho, kind, P, rho, p)
+        advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
+    else:
+        carry_density(i, rho, p, rho_out, p_out)
 
 
 @wp.kernel
@@ -371,10 +398,12 @@ def wrap_and_check(P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=w
 @wp.kernel
 def compute_dt(dt_terms: wp.array(dtype=float), C1: float, C2: float, C3: float, C4: float, use_viscous: int,
                use_thermal: int, dt_max: float, dt_min: float, dt_hold: wp.array(dtype=float),
-               dt: wp.array(dtype=float), t: wp.array(dtype=wp.float64), step: wp.array(dtype=wp.int32),
-               dt_log: wp.array(dtype=float), health: wp.array(dtype=wp.int32)):
+               t: wp.array(dtype=wp.float64), step: wp.array(dtype=wp.int32), dt: wp.array(dtype=float),
+               t_out: wp.array(dtype=wp.float64), step_out: wp.array(dtype=wp.int32), dt_log: wp.array(dtype=float),
+               health: wp.array(dtype=wp.int32)):
     """dt = min(C1 sqrt(h/|a|), C2 h/c, [C3 rho h^2/mu], [C4 rho c_p h^2/k], dt_max) (GPUSPH);
-    advances t and the step counter. dt_log keeps [dt, accel, sound, viscous, thermal] limits.
+    t_out = t + dt, step_out = step + 1 (state_in -> state_out; t_out may be t itself). dt_log keeps
+    [dt, accel, sound, viscous, thermal] limits.
     A dt below dt_min is a blow-up: health[3] counts it and the step is frozen (dt = 0, t and the
     step counter stay), so the state the host reads at the next sync is the last healthy one.
     health[0], health[1] hold the NaN / overspeed counts of one step (wrap_and_check): the previous
@@ -405,6 +434,8 @@ def compute_dt(dt_terms: wp.array(dtype=float), C1: float, C2: float, C3: float,
     if not (d >= dt_min):  # NaN too
         wp.atomic_add(health, 3, 1)
         dt[0] = 0.0
+        t_out[0] = t[0]
+        step_out[0] = step[0]
         return
     held = dt_hold[0]
     if held > 0.0:
@@ -413,8 +444,8 @@ def compute_dt(dt_terms: wp.array(dtype=float), C1: float, C2: float, C3: float,
             dt_log[5] = wp.min(dt_log[5], d / held)
         d = held
     dt[0] = d
-    t[0] = t[0] + wp.float64(d)
-    step[0] = step[0] + 1
+    t_out[0] = t[0] + wp.float64(d)
+    step_out[0] = step[0] + 1
 
 
 @wp.kernel

@@ -196,8 +196,8 @@ class ProbeSampler(Extension):
 
     is_probe_sampler = True
 
-    def __init__(self, model, state):
-        self.model, self.state = model, state
+    def __init__(self, model, state, work):
+        self.model = model
         scene = model.scene
         dev = model.device
         self.probes = list(scene.probe)
@@ -257,7 +257,7 @@ class ProbeSampler(Extension):
     def after_rates(self, solver, stage: int):
         if stage != 0 or self.n == 0:
             return
-        m, st = self.model, self.state
+        m, st = self.model, solver.state_in  # t^n: the step's state_in
         dev = m.device
         x, v, rho, p = solver.stage_arrays(0)
         wp.launch(probe_place, dim=self.n, device=dev,
