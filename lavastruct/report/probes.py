@@ -57,6 +57,20 @@ def has_bodies(run_file: Path) -> bool:
         return bool(json.loads(names)) if isinstance(names, str) else len(f[Bodies.GROUP]) > 0
 
 
+def _names(g) -> list:
+    """The probe names of /probes ``g``: its names attribute (scene order), else its groups, sorted."""
+    names = g.attrs.get(Probes.NAMES)
+    return json.loads(names) if isinstance(names, str) else sorted(g.keys())
+
+
+def _probe(g, name) -> dict:
+    h = g[name]
+    q = h.attrs[Probes.QUANTITY]
+    q = q.decode() if isinstance(q, bytes) else str(q)
+    return dict(name=str(name), quantity=q, t=h[Probes.T][()].astype(np.float64),
+                value=h[Probes.VALUE][()].astype(np.float64), coverage=h[Probes.COVERAGE][()].astype(np.float64))
+
+
 def read_probes(run_file: Path) -> list[dict] | None:
     """Every probe of the run in scene order: dict(name, quantity, t (K,) [s], value (K,) or (K,3),
     coverage (K,)); None if the run has no /probes group (or is not a readable run)."""
@@ -67,17 +81,19 @@ def read_probes(run_file: Path) -> list[dict] | None:
         if Probes.GROUP not in f:
             return None
         g = f[Probes.GROUP]
-        names = g.attrs.get(Probes.NAMES)
-        names = json.loads(names) if isinstance(names, str) else sorted(g.keys())
-        out = []
-        for name in names:
-            h = g[name]
-            q = h.attrs[Probes.QUANTITY]
-            q = q.decode() if isinstance(q, bytes) else str(q)
-            out.append(dict(name=str(name), quantity=q, t=h[Probes.T][()].astype(np.float64),
-                            value=h[Probes.VALUE][()].astype(np.float64),
-                            coverage=h[Probes.COVERAGE][()].astype(np.float64)))
-    return out
+        return [_probe(g, name) for name in _names(g)]
+
+
+def read_probe(run_file: Path, name: str) -> dict | None:
+    """Probe ``name`` of the run as :func:`read_probes` gives it: dict(name, quantity, t (K,) [s], value
+    (K,) [Pa | m] or (K,3) [m/s], coverage (K,) [-]), float64; None if the run has no such probe (or is
+    not a readable run)."""
+    f = _open(run_file)
+    if f is None:
+        return None
+    with f:
+        g = f.get(Probes.GROUP)
+        return _probe(g, name) if g is not None and name in g else None
 
 
 def write_csv(probes: list[dict], path: Path) -> int:
@@ -110,4 +126,4 @@ def write_csv(probes: list[dict], path: Path) -> int:
     return len(tt)
 
 
-__all__ = ["read_probes", "has_bodies", "write_csv", "CSV_COLUMNS"]
+__all__ = ["read_probes", "read_probe", "has_bodies", "write_csv", "CSV_COLUMNS"]

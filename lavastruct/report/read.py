@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LavastructError
-from ..io.layout import FORMAT, HDF5_SIGNATURE, RESULT_FILE, Bodies, BodiesWall, Frames, Root
+from ..io.layout import FORMAT, HDF5_SIGNATURE, RESULT_FILE, Bodies, BodiesWall, Diagnostics, Frames, Root
 from ..motion import from_v1, quat_matrix
 
 
@@ -382,6 +382,23 @@ def pick_frames(frames: list[tuple[str, float]], times) -> list[tuple[str, float
     return [frames[k] for k in picked]
 
 
+def read_frame(path: Path, key: str | None = None, names=(Frames.X, Frames.V, Frames.ACTIVE)) -> dict:
+    """The datasets ``names`` of frame ``key`` (default: the last) as stored, those the frame has (e.g.
+    x (N,3) f4 [m], v (N,3) f4 [m/s], active (N,) i1: every fluid particle, lost ones included), and
+    ``t`` [s] its time (float); a ReportError if the file has no frames."""
+    import h5py
+
+    F = Frames
+    with h5py.File(path, "r", locking=False) as f:
+        if F.GROUP not in f or not len(f[F.GROUP]):
+            raise ReportError(f"{path}: no frames (/{F.GROUP} is absent or empty)")
+        frames = f[F.GROUP]
+        g = frames[sorted(frames.keys())[-1] if key is None else key]
+        out = {str(k): g[k][()] for k in names if k in g}
+        out[str(F.T)] = float(g.attrs[F.T])
+    return out
+
+
 def read_flow_frame(path: Path, key: str, max_points: int = 200_000) -> FlowFrame:
     """The active fluid particles of frame ``key``, coloured by temperature (if stored) else speed;
     thinned deterministically to at most max_points."""
@@ -407,6 +424,21 @@ def read_flow_frame(path: Path, key: str, max_points: int = 200_000) -> FlowFram
         s = -(-len(x) // max_points)
         x, val = x[::s], val[::s]
     return FlowFrame(t=t, x=np.asarray(x, np.float64), value=np.asarray(val, np.float64), quantity=q)
+
+
+# ---- diagnostics -------------------------------------------------------------------------------------------
+
+def read_diagnostics(path: Path, names=None) -> dict[str, np.ndarray] | None:
+    """The /diagnostics series of ``names`` (all if None) that the file has, as float64: (K,) one row per
+    host sync, (S,) one row per linear solve for Diagnostics.SOLVE_ITERATIONS / SOLVE_RESIDUAL; units
+    of Diagnostics' items (io/layout.py). None if the file has no /diagnostics group."""
+    import h5py
+
+    with h5py.File(path, "r", locking=False) as f:
+        if Diagnostics.GROUP not in f:
+            return None
+        d = f[Diagnostics.GROUP]
+        return {str(k): np.asarray(d[k][()], np.float64) for k in (d.keys() if names is None else names) if k in d}
 
 
 # ---- run status (issue 14) ----------------------------------------------------------------------------------

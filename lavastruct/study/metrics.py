@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SceneError
+from ..io.layout import Diagnostics, Frames, Probes
 
 #: name -> (kind, what). kind "analytic": the value is the error itself; "value": compared with a reference run
 METRICS = {
@@ -70,13 +71,13 @@ def check_metric(name: str, where: str = "--metric") -> str:
 
 def probe_series(run_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(t (K,) [s], value (K,) or (K,3)) of /probes/<name> of a member run (SceneError if absent)."""
-    import h5py
+    from ..report.probes import read_probe
+    from ..report.read import resolve_run_file
 
-    with h5py.File(Path(run_dir) / "result.h5", "r", locking=False) as f:
-        g = f.get("probes")
-        if g is None or name not in g:
-            raise SceneError(f"--metric probe:{name}: the run has no probe {name!r} (/probes/{name})")
-        return np.asarray(g[name]["t"][()], np.float64), np.asarray(g[name]["value"][()], np.float64)
+    pr = read_probe(resolve_run_file(run_dir), name)
+    if pr is None:
+        raise SceneError(f"--metric probe:{name}: the run has no probe {name!r} (/{Probes.GROUP}/{name})")
+    return pr["t"], pr["value"]
 
 
 def series_error(t, v, t_ref, v_ref) -> float:
@@ -168,28 +169,26 @@ def check_scene(name: str, scene):
         huppert_setup(scene)
 
 
-def last_frame(run_dir: Path, names=("x", "v", "active")) -> dict:
-    import h5py
+def last_frame(run_dir: Path, names=(Frames.X, Frames.V, Frames.ACTIVE)) -> dict:
+    """The last frame of a member run: report.read.read_frame (the datasets ``names`` it has, and t [s])."""
+    from ..report.read import read_frame, resolve_run_file
 
-    with h5py.File(Path(run_dir) / "result.h5", "r", locking=False) as f:
-        g = f["frames"][sorted(f["frames"].keys())[-1]]
-        out = {k: g[k][()] for k in names if k in g}
-        out["t"] = float(g.attrs["t"])
-    return out
+    return read_frame(resolve_run_file(run_dir), None, names)
 
 
 def linear_iterations(run_dir: Path) -> int | None:
-    """Linear-solver iterations of the run (sum of /diagnostics/solve_iterations), None without solves."""
-    import h5py
+    """Linear-solver iterations of the run (sum of /diagnostics/solve_iterations, else the last row of the
+    running count cg_iterations), None without solves."""
+    from ..report.read import read_diagnostics, resolve_run_file
 
-    with h5py.File(Path(run_dir) / "result.h5", "r", locking=False) as f:
-        d = f.get("diagnostics")
-        if d is None:
-            return None
-        if "solve_iterations" in d and d["solve_iterations"].shape[0]:
-            return int(np.nansum(d["solve_iterations"][()]))
-        if "cg_iterations" in d and d["cg_iterations"].shape[0]:
-            return int(d["cg_iterations"][-1])
+    D = Diagnostics
+    d = read_diagnostics(resolve_run_file(run_dir), (D.SOLVE_ITERATIONS, D.CG_ITERATIONS))
+    if d is None:
+        return None
+    if len(d.get(D.SOLVE_ITERATIONS, ())):
+        return int(np.nansum(d[D.SOLVE_ITERATIONS]))
+    if len(d.get(D.CG_ITERATIONS, ())):
+        return int(d[D.CG_ITERATIONS][-1])
     return None
 
 
@@ -200,21 +199,22 @@ def compute(name: str, scene, run_dir: Path, summary: dict | None = None) -> flo
 
         z0, L, nu, F = poiseuille_setup(scene)
         fr = last_frame(run_dir)
-        return poiseuille_l2(fr["x"][:, 2] - z0, fr["v"][:, 0], fr["t"], L, nu, F)
+        return poiseuille_l2(fr[Frames.X][:, 2] - z0, fr[Frames.V][:, 0], fr[Frames.T], L, nu, F)
     if name == "huppert_front":
         from ..validation.huppert import front_errors
 
         fr = last_frame(run_dir)
-        return abs(front_errors(fr["x"], fr.get("active"), fr["t"], scene.solver.dp, huppert_setup(scene))[0])
+        return abs(front_errors(fr[Frames.X], fr.get(Frames.ACTIVE), fr[Frames.T], scene.solver.dp,
+                                huppert_setup(scene))[0])
     if name.startswith("probe:"):
         t, v = probe_series(run_dir, name[len("probe:"):])
         return float(np.sqrt(np.mean(np.square(v)))) if len(t) else math.nan  # the series' RMS (error: vs reference)
     if name == "front" or name.startswith("front:"):
         k, sign = AXES[name[len("front:"):] if ":" in name else "x"]
         fr = last_frame(run_dir)
-        x = sign * fr["x"][:, k]
-        if "active" in fr:
-            x = x[fr["active"].astype(bool)]
+        x = sign * fr[Frames.X][:, k]
+        if Frames.ACTIVE in fr:
+            x = x[fr[Frames.ACTIVE].astype(bool)]
         return float(x.max()) if len(x) else math.nan
     if summary is None:
         return math.nan

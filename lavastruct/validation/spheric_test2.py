@@ -55,16 +55,18 @@ def reference(name: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def probe_series(run_dir, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """(t [s], value) of probe `name` from RUN/result.h5 (/probes/<name>/t and /value)."""
-    import h5py
+    """(t [s], value) of probe `name` of a run (its directory or result.h5; report.probes.read_probe);
+    KeyError if the run has no such probe."""
+    from ..io.layout import Probes
+    from ..report.probes import read_probe, read_probes
+    from ..report.read import resolve_run_file
 
-    path = Path(run_dir) / "result.h5"
-    with h5py.File(path, "r") as f:
-        if "probes" not in f or name not in f["probes"]:
-            have = sorted(f["probes"].keys()) if "probes" in f else []
-            raise KeyError(f"{path}: no probe {name!r} under /probes (have: {', '.join(have) or 'none'})")
-        g = f["probes"][name]
-        return np.asarray(g["t"][...], float), np.asarray(g["value"][...], float)
+    path = resolve_run_file(run_dir)
+    pr = read_probe(path, name)
+    if pr is None:
+        have = sorted(p["name"] for p in read_probes(path) or [])
+        raise KeyError(f"{path}: no probe {name!r} under /{Probes.GROUP} (have: {', '.join(have) or 'none'})")
+    return pr["t"], pr["value"]
 
 
 def _clean(t, v):
