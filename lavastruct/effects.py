@@ -1,8 +1,18 @@
 """Physical effects: what each reads, writes and launches, the scene predicate that activates it,
-the fields it owns and the class of its step hooks, in one table (``EFFECTS``).
+the fields it owns and the class of its step hooks.
+
+An effect is one module: the module of its method declares it (``EFFECT = Effect(...)``, or
+``EFFECTS = (...)`` for the closely related variants one module implements), next to its kernels or,
+for the core SPH terms, in ``lavastruct/sph/terms/`` with a docstring naming the kernel that
+implements the term. This module keeps the machinery (FieldSpec, Effect, EffectPlan, plan_effects,
+the rules the solvers share) and ONE ordered table, ``TABLE``: effect name -> "module:ATTR" of its
+declaration, in the order of the step hooks. A declaration is imported on first use (``effect``),
+never when this module is imported (the declaration modules import from here: no cycle); an unknown
+name is an error naming the known effects, and so is a declaration whose name differs from its key.
+``EFFECTS`` (every declaration, in table order) is computed on use.
 
 The step is composed once, from the active list (``plan_effects``: the effects whose predicate holds,
-in table order): an absent effect allocates no field, imports no module (its ``runtime`` class is
+in table order): an absent effect allocates no field, builds no step hook (its ``runtime`` class is
 resolved only when active: Newton only for scenes with bodies) and launches no kernel.
 ``lavastruct validate`` prints this list and the kernels the step launches; tests check both (an
 isothermal scene has no temperature field and no thermal kernel; a scene with no bodies builds no
@@ -60,118 +70,97 @@ CORE_FIELDS = (
     FieldSpec("mu", "float32", "Pa s", "(N,)", "dynamic viscosity"),
 )
 
-EFFECTS: tuple[Effect, ...] = (
-    Effect("continuity", "Monaghan 1992, Annu. Rev. Astron. Astrophys. 30:543, eq. 2.5",
-           ("x", "v", "rho", "mass"), ("drho",), ("fluid_rates",)),
-    Effect("eos.tait", "Batchelor 1967; Monaghan 1994, J. Comput. Phys. 110:399, eq. 3.1",
-           ("rho",), ("p",), lambda sc: ("predictor",) + _correctors(sc)),
-    Effect("pressure.symmetric", "Monaghan 1992, eq. 3.3", ("x", "rho", "p", "mass"), ("a",), ("fluid_rates",)),
-    Effect("gravity", "body acceleration", (), ("a",), ("fluid_rates",),
-           active=lambda sc: any(abs(g) > 0 for g in sc.gravity)),
-    Effect("density_diffusion.molteni2009", "Molteni & Colagrossi 2009, Comput. Phys. Commun. 180:861, eq. 9",
-           ("x", "rho", "mass"), ("drho",), ("fluid_rates",), optional=True,
-           active=lambda sc: sc.solver.density_diffusion == "molteni2009" and sc.solver.delta > 0),
-    Effect("density_diffusion.fourtakas2019", "Fourtakas et al. 2019, Comput. Fluids 190:346, eq. 14",
-           ("x", "rho", "mass"), ("drho",), ("fluid_rates",), optional=True,
-           active=lambda sc: sc.solver.density_diffusion == "fourtakas2019" and sc.solver.delta > 0),
-    Effect("viscosity.morris1997", "Morris, Fox & Zhu 1997, J. Comput. Phys. 136:214, eq. 8",
-           ("x", "v", "rho", "mu", "mass"), ("a",), ("fluid_rates",), optional=True),
-    Effect("viscosity.implicit_zago2018", "Zago et al. 2018, J. Comput. Phys. 375:854 (semi-implicit scheme)",
-           ("x", "v", "rho", "mu", "mass"), ("v",), lambda sc: _implicit_kernels(sc),
-           (FieldSpec("cg_r", "vec3", "kg m/s", "(N,)", "CG residual"),
-            FieldSpec("cg_z", "vec3", "m/s", "(N,)", "preconditioned residual"),
-            FieldSpec("cg_p", "vec3", "m/s", "(N,)", "search direction"),
-            FieldSpec("cg_Ap", "vec3", "kg m/s", "(N,)", "operator times search direction"),
-            FieldSpec("cg_b", "vec3", "kg m/s", "(N,)", "right-hand side")),
-           active=lambda sc: sc.solver.scheme in ("semi_implicit", "auto")),
-    Effect("boundary.dynamic_crespo2007", "Crespo, Gomez-Gesteira & Dalrymple 2007, CMC 5:173",
-           ("x", "v_wall", "rho"), ("rho", "p"), lambda sc: ("fluid_rates",) + _mark_wet(sc),
-           active=lambda sc: sc.solver.boundary_model == "dynamic"),
-    Effect("boundary.dummy_adami2012", "Adami, Hu & Adams 2012, J. Comput. Phys. 231:7057, eqs. 22-28",
-           ("x", "v", "p", "rho", "v_wall"), ("p", "rho", "v"), lambda sc: ("boundary_state",) + _mark_wet(sc),
-           active=lambda sc: sc.solver.boundary_model == "dummy"),
-    Effect("noslip.adami2012", "Adami, Hu & Adams 2012, eq. 23", ("x", "v", "v_wall"), ("v",), ("boundary_state",),
-           active=lambda sc: sc.solver.noslip == "adami2012"),
-    Effect("noslip.morris1997", "Morris, Fox & Zhu 1997, sec. 3 (mirrored wall velocity)",
-           ("x", "v", "v_wall"), ("v",), ("boundary_state",),
-           active=lambda sc: sc.solver.noslip == "morris1997"),
-    Effect("periodic", "minimum-image neighbour search", ("x",), ("x",), ("wrap_and_check",),
-           active=lambda sc: bool(sc.domain.periodic)),
+#: The effects, in step-hook order: name -> "module:ATTR" of its declaration (an ``Effect``, or a tuple of
+#: the closely related variants one module implements, e.g. the two no-slip rules). Each declaration lives
+#: in the module of its method and is imported on first use (``effect``), never by this module's import.
+TABLE: dict[str, str] = {
+    # core SPH terms (lavastruct/sph/terms/: declarations; the kernels are in sph/fluid.py, sph/kernels.py)
+    "continuity": "lavastruct.sph.terms.continuity_monaghan1992:EFFECT",
+    "eos.tait": "lavastruct.sph.terms.eos_tait:EFFECT",
+    "pressure.symmetric": "lavastruct.sph.terms.pressure_symmetric_monaghan1992:EFFECT",
+    "gravity": "lavastruct.sph.terms.gravity:EFFECT",
+    "density_diffusion.molteni2009": "lavastruct.sph.terms.density_diffusion_molteni2009:EFFECT",
+    "density_diffusion.fourtakas2019": "lavastruct.sph.terms.density_diffusion_fourtakas2019:EFFECT",
+    "viscosity.morris1997": "lavastruct.sph.terms.viscosity_morris1997:EFFECT",
+    "viscosity.implicit_zago2018": "lavastruct.sph.terms.viscosity_implicit_zago2018:EFFECT",
+    "boundary.dynamic_crespo2007": "lavastruct.sph.terms.boundary_dynamic_crespo2007:EFFECT",
+    "boundary.dummy_adami2012": "lavastruct.sph.terms.boundary_dummy_adami2012:EFFECT",
+    "noslip.adami2012": "lavastruct.sph.terms.noslip:EFFECTS",
+    "noslip.morris1997": "lavastruct.sph.terms.noslip:EFFECTS",
+    "periodic": "lavastruct.sph.terms.periodic:EFFECT",
     # the time integration (solve/integrators.py): one of the two schemes, or both for "auto"
-    Effect("scheme.explicit", "GPUSPH predictor-corrector, explicit (Zago et al. 2018, sec. 2; the source poster)",
-           ("x", "v", "rho", "a", "drho"), ("x", "v", "rho", "p"),
-           ("reset_dt_terms", "compute_dt", "predictor", "corrector_explicit", "wrap_and_check"),
-           active=lambda sc: sc.solver.scheme in ("explicit", "auto")),
-    Effect("scheme.semi_implicit", "GPUSPH predictor-corrector, semi-implicit viscosity, trapezoidal positions "
-           "(Zago et al. 2018, J. Comput. Phys. 375:854)", ("x", "v", "rho", "a", "drho"), ("x", "v", "rho", "p"),
-           ("reset_dt_terms", "compute_dt", "predictor", "explicit_rhs", "corrector_semi_implicit",
-            "wrap_and_check"),
-           active=lambda sc: sc.solver.scheme in ("semi_implicit", "auto")),
-    Effect("coupling.newton", "two-way rigid-body coupling, staggered (body particles as moving boundaries, "
-           "Bouscasse et al. 2013, Comput. Fluids 82:78 for the force sum; Newton SolverXPBD, Macklin et al. 2016)",
-           ("x", "v", "rho", "p", "mass", "mu"), ("x", "v", "v_wall"),
-           lambda sc: _coupling_kernels(sc),
-           (FieldSpec("body_force", "vec3", "N", "(Nbb,)", "fluid force on each body particle, world frame"),),
-           runtime="lavastruct.coupling.newton_coupling:NewtonCoupling",
-           active=lambda sc: bool(getattr(sc, "body", None))),
+    "scheme.explicit": "lavastruct.sph.terms.scheme_explicit:EFFECT",
+    "scheme.semi_implicit": "lavastruct.sph.terms.scheme_semi_implicit_zago2018:EFFECT",
+    # rigid bodies (the declaration's module imports no Newton; its runtime does)
+    "coupling.newton": "lavastruct.coupling.effect:EFFECT",
     # lava physics (lavastruct/lava/): temperature, heat transfer, temperature- and strain-rate-dependent viscosity
-    Effect("heat.temperature", "GPUSPH predictor-corrector applied to T (Zago et al. 2018)", ("dTdt",), ("T",),
-           lambda sc: ("heat_predict", "heat_correct") if sc.heat.conduction != "none" or sc.heat.cooling != "none"
-           else (),
-           (FieldSpec("T", "float32", "K", "(N,)", "temperature (fluid and boundary particles)"),
-            FieldSpec("T_half", "float32", "K", "(N,)", "temperature at the half step n*"),
-            FieldSpec("dTdt", "float32", "K/s", "(N,)", "temperature rate")),
-           runtime="lavastruct.lava.extension:HeatExtension",
-           active=lambda sc: (sc.heat.conduction != "none" or sc.heat.cooling != "none"
-                               or sc.material.viscosity.law in ("vft", "arrhenius"))),
-    Effect("heat.conduction_cleary_monaghan1999",
-           "Cleary & Monaghan 1999, J. Comput. Phys. 148:227 (harmonic-mean conductivity form)",
-           ("x", "rho", "mass", "T"), ("dTdt",), ("heat_wall_temperature", "heat_conduction_cleary_monaghan1999"),
-           active=lambda sc: sc.heat.conduction == "cleary_monaghan1999"),
-    Effect("heat.cooling_radiation_convection",
-           "Stefan-Boltzmann radiation + Newton convection; surface area from the colour gradient (Brackbill, Kothe "
-           "& Zemach 1992, J. Comput. Phys. 100:335)",
-           ("x", "rho", "mass", "T"), ("dTdt",), ("heat_surface_cooling",),
-           (FieldSpec("surface_area", "float32", "m^2", "(N,)", "free-surface area of the particle (0 inside)"),),
-           active=lambda sc: sc.heat.cooling == "radiation_convection"),
-    Effect("rheology.vft", "Vogel 1921, Fulcher 1925, Tammann & Hesse 1926; GPUSPH lava test (Zago et al.)",
-           ("T",), ("mu",), ("rheology_vft",), runtime="lavastruct.lava.extension:TemperatureViscosity",
-           active=lambda sc: sc.material.viscosity.law == "vft"),
-    Effect("rheology.arrhenius", "Arrhenius form, e.g. Dragoni 1989, J. Volcanol. Geotherm. Res. 37:39",
-           ("T",), ("mu",), ("rheology_arrhenius",),
-           runtime="lavastruct.lava.extension:TemperatureViscosity",
-           active=lambda sc: sc.material.viscosity.law == "arrhenius"),
-    Effect("rheology.papanastasiou1987",
-           "Papanastasiou 1987, J. Rheol. 31:385 (regularised Bingham / Herschel-Bulkley)",
-           ("x", "v", "rho", "mass", "mu"), ("mu",), ("rheology_strain_rate", "rheology_papanastasiou1987"),
-           (FieldSpec("strain_rate", "float32", "1/s", "(N,)", "strain-rate norm sqrt(2 D:D)"),),
-           runtime="lavastruct.lava.extension:YieldViscosity",
-           active=lambda sc: sc.material.viscosity.yield_law != "none"),
-    Effect("rheology.yield_dragoni1989", "Dragoni 1989, Bull. Volcanol. 51:88 (yield stress b (exp(c (T_L - T)) - 1), "
-           "evaluated inside rheology_papanastasiou1987: per particle from T where heat.temperature is active, "
-           "else once on the host at the initial temperature)",
-           lambda sc: ("T",) if "heat.temperature" in lava_effects(sc) else (), ("mu",), (),
-           active=lambda sc: (sc.material.viscosity.yield_law != "none"
-                                   and sc.material.viscosity.yield_stress_law == "dragoni1989")),
+    "heat.temperature": "lavastruct.lava.temperature:EFFECT",
+    "heat.conduction_cleary_monaghan1999": "lavastruct.lava.heat_cleary_monaghan1999:EFFECT",
+    "heat.cooling_radiation_convection": "lavastruct.lava.cooling_radiation_convection:EFFECT",
+    "rheology.vft": "lavastruct.lava.rheology_vft:EFFECT",
+    "rheology.arrhenius": "lavastruct.lava.rheology_arrhenius:EFFECT",
+    "rheology.papanastasiou1987": "lavastruct.lava.yield_papanastasiou1987:EFFECT",
+    "rheology.yield_dragoni1989": "lavastruct.lava.yield_stress_dragoni1989:EFFECT",
     # measurement only (lavastruct/sph/probes.py): reads the state at t^n, writes nothing the flow sees
-    Effect("probes", "Shepard-normalised SPH interpolation (Shepard 1968; Monaghan 1992 eq. 2.1) at [[probe]] "
-           "points, free-surface height from the kernel-sum threshold 0.5 (as DualSPHysics' MeasureTool, "
-           "Crespo et al. 2015, Comput. Phys. Commun. 187:204)",
-           ("x", "v", "rho", "p", "mass", "active"), (),
-           lambda sc: _probe_kernels(sc),
-           runtime="lavastruct.sph.probes:ProbeSampler",
-           active=lambda sc: bool(getattr(sc, "probe", None))),
-)
+    "probes": "lavastruct.sph.probes:EFFECT",
+}
 
-_BY_NAME = {e.name: e for e in EFFECTS}
+_RESOLVED: dict[str, Effect] = {}
+
+
+def _unknown(name: str) -> KeyError:
+    return KeyError(f"unknown effect {name!r}; known effects: {', '.join(TABLE)}")
+
+
+def _resolve(name: str) -> Effect:
+    """Import the declaration of ``name`` (TABLE[name]) and check that it declares that name."""
+    import importlib
+
+    spec = TABLE[name]
+    module, _, attr = spec.partition(":")
+    try:
+        decl = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as err:
+        raise RuntimeError(f"effect {name!r}: its declaration {spec!r} cannot be loaded ({err})") from err
+    variants = decl if isinstance(decl, tuple) else (decl,)
+    if not variants or not all(isinstance(e, Effect) for e in variants):
+        raise TypeError(f"effect {name!r}: {spec!r} is not an Effect nor a tuple of Effects ({decl!r:.200})")
+    found = [e for e in variants if e.name == name]
+    if len(found) != 1:
+        raise RuntimeError(f"effect table: {name!r} -> {spec!r}, which declares "
+                           f"{', '.join(repr(e.name) for e in variants)}, not {name!r} (once)")
+    stray = [e.name for e in variants if TABLE.get(e.name) != spec]
+    if stray:
+        raise RuntimeError(f"effect table: {spec!r} declares {', '.join(map(repr, stray))}, which the table does "
+                           f"not map to it")
+    return found[0]
 
 
 def effect(name: str) -> Effect:
-    """The effect called ``name``; an unknown name is an error that lists the known ones."""
+    """The effect called ``name``, its declaration imported on first use; an unknown name is an error
+    that lists the known ones."""
     try:
-        return _BY_NAME[name]
+        return _RESOLVED[name]
     except KeyError:
-        raise KeyError(f"unknown effect {name!r}; known effects: {', '.join(_BY_NAME)}") from None
+        pass
+    if name not in TABLE:
+        raise _unknown(name)
+    _RESOLVED[name] = e = _resolve(name)
+    return e
+
+
+def all_effects() -> tuple[Effect, ...]:
+    """Every effect of the table, in table order (the step-hook order), declarations imported now."""
+    return tuple(effect(n) for n in TABLE)
+
+
+def __getattr__(name: str):
+    """``EFFECTS`` (all effects, in table order) and ``_BY_NAME`` (name -> effect), computed on use."""
+    if name == "EFFECTS":
+        return all_effects()
+    if name == "_BY_NAME":
+        return {e.name: e for e in all_effects()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def runtime_class(e: Effect):
@@ -234,7 +223,10 @@ def plan_effects(scene) -> EffectPlan:
     disabled = set(scene.effects_disable)
     if "viscosity.morris1997" in disabled:
         disabled.add("viscosity.implicit_zago2018")
-    plan = EffectPlan([e for e in EFFECTS if e.name not in disabled and e.active(scene)], scene)
+    unknown = sorted(disabled - set(TABLE))
+    if unknown:
+        raise _unknown(unknown[0])
+    plan = EffectPlan([e for e in all_effects() if e.name not in disabled and e.active(scene)], scene)
     missing = plan.missing_reads()
     if missing:  # a defect of this table, not of the scene
         raise RuntimeError("effect plan reads fields nobody provides: "
@@ -243,19 +235,15 @@ def plan_effects(scene) -> EffectPlan:
 
 
 def lava_effects(scene) -> list[str]:
-    """Effects of lava physics a scene activates: none for an isothermal Newtonian scene."""
-    return [e.name for e in EFFECTS if e.name.startswith(("heat.", "rheology.")) and e.active(scene)]
+    """Effects of lava physics a scene activates: none for an isothermal Newtonian scene (only the lava
+    declarations are imported)."""
+    return [n for n in TABLE if n.startswith(("heat.", "rheology.")) and effect(n).active(scene)]
 
 
-# -- the kernels an effect's step launches, from the scene ---------------------------------------------
+# -- rules shared by several effects (their kernel lists) and by the solvers ----------------------------
 def _schemes(scene) -> tuple[str, ...]:
     s = scene.solver.scheme
     return ("explicit", "semi_implicit") if s == "auto" else (s,)
-
-
-def _correctors(scene) -> tuple[str, ...]:
-    return tuple({"explicit": "corrector_explicit", "semi_implicit": "corrector_semi_implicit"}[k]
-                 for k in _schemes(scene))
 
 
 def _has_boundary(scene) -> bool:
@@ -282,28 +270,3 @@ def implicit_walls(scene) -> bool:
     """solve/linear.py ViscousSolver: wall velocities mirrored as functions of the unknowns."""
     lin, s = scene.solver.linear, scene.solver
     return bool(lin.implicit_walls and s.noslip != "none" and lin.operator == "assembled" and _has_boundary(scene))
-
-
-def _implicit_kernels(scene) -> tuple[str, ...]:
-    lin = scene.solver.linear
-    out = ("assemble_viscous", "apply_assembled" if lin.operator == "assembled" else "apply_matrix_free")
-    if implicit_walls(scene):
-        return out + ("wall_mirror_assemble", "wall_mirror_apply", "bicg_*", "cg_record")
-    return out + ("cg_*",)
-
-
-def _coupling_kernels(scene) -> tuple[str, ...]:
-    out = ("body_place", "body_half_pose") + (("boundary_state",) if boundary_pass(scene) else ()) + ("body_loads",)
-    if "semi_implicit" in _schemes(scene) and "viscosity.morris1997" not in scene.effects_disable:
-        out += ("body_viscous_implicit",) + (("wall_mirror_apply",) if implicit_walls(scene) else ())
-    out += ("body_reduce", "body_apply", "body_record")
-    if any(b.mode != "free" for b in scene.body):  # a tile (build/bodies.py: kind "tile" unless free)
-        out += ("wall_record",)
-    return out + ("body_copy_state", "newton:*", "body_keep_if_frozen", "body_status")
-
-
-def _probe_kernels(scene) -> tuple[str, ...]:
-    q = {p.quantity for p in scene.probe}
-    return (("probe_place",) + (("probe_point",) if q & {"pressure", "velocity"} else ())
-            + (("probe_height_levels",) if "height" in q else ()) + ("probe_finish",))
-

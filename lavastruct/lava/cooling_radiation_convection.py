@@ -39,9 +39,19 @@ import math
 import numpy as np
 import warp as wp
 
+from ..effects import Effect, FieldSpec
 from ..sph.kernels import FLUID, SphParams, wendland_f, wendland_w
 from ..sph.neighbours import interaction_pair, pair_within, periodic_image
 from .heat_cleary_monaghan1999 import particle_volume
+
+#: Effect ``heat.cooling_radiation_convection`` (step hooks: extension.py HeatExtension).
+EFFECT = Effect("heat.cooling_radiation_convection",
+                "Stefan-Boltzmann radiation + Newton convection; surface area from the colour gradient (Brackbill, "
+                "Kothe & Zemach 1992, J. Comput. Phys. 100:335)",
+                ("x", "rho", "mass", "T"), ("dTdt",), ("heat_surface_cooling",),
+                (FieldSpec("surface_area", "float32", "m^2", "(N,)", "free-surface area of the particle (0 inside)"),),
+                active=lambda sc: sc.heat.cooling == "radiation_convection")
+
 
 SIGMA_SB = 5.670374419e-8  # W/(m^2 K^4), CODATA 2018
 _SIGMA_SB = wp.constant(SIGMA_SB)  # the same, for the kernel

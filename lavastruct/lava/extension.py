@@ -1,5 +1,5 @@
-"""Step hooks of the lava effects (see :class:`lavastruct.solve.integrators.Extension`); the effect
-table (lavastruct/effects.py, ``runtime``) names the class of each effect.
+"""Step hooks of the lava effects (see :class:`lavastruct.solve.integrators.Extension`); each effect's
+declaration (``EFFECT`` of its method module, ``runtime``) names its class.
 
 HeatExtension (effect ``heat.temperature``): initial T per fluid region / solid, material
 arrays (conductivity, solid heat capacity, mode); after the rates of each stage the conduction

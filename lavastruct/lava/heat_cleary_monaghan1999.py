@@ -19,8 +19,17 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..effects import Effect
 from ..sph.kernels import FLUID, SphParams, mirror_height, mirror_ratio, wendland_f, wendland_w
 from ..sph.neighbours import interaction_pair, neighbour_pair, periodic_image
+
+#: Effect ``heat.conduction_cleary_monaghan1999`` (step hooks: extension.py HeatExtension, after the mirrored
+#: temperature of fixed-temperature solids, kernel heat_wall_temperature).
+EFFECT = Effect("heat.conduction_cleary_monaghan1999",
+                "Cleary & Monaghan 1999, J. Comput. Phys. 148:227 (harmonic-mean conductivity form)",
+                ("x", "rho", "mass", "T"), ("dTdt",), ("heat_wall_temperature", "heat_conduction_cleary_monaghan1999"),
+                active=lambda sc: sc.heat.conduction == "cleary_monaghan1999")
+
 
 MODE_FLUID = wp.constant(0)
 MODE_FIXED = wp.constant(1)

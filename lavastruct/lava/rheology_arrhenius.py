@@ -7,7 +7,15 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..effects import Effect
 from ..sph.kernels import FLUID
+
+#: Effect ``rheology.arrhenius`` (step hooks: extension.py TemperatureViscosity).
+EFFECT = Effect("rheology.arrhenius", "Arrhenius form, e.g. Dragoni 1989, J. Volcanol. Geotherm. Res. 37:39",
+                ("T",), ("mu",), ("rheology_arrhenius",),
+                runtime="lavastruct.lava.extension:TemperatureViscosity",
+                active=lambda sc: sc.material.viscosity.law == "arrhenius")
+
 
 R_GAS = 8.314462618  # J/(mol K), CODATA 2018
 

@@ -18,7 +18,13 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..effects import Effect
 from ..sph.kernels import FLUID
+
+#: Effect ``rheology.vft`` (step hooks: extension.py TemperatureViscosity).
+EFFECT = Effect("rheology.vft", "Vogel 1921, Fulcher 1925, Tammann & Hesse 1926; GPUSPH lava test (Zago et al.)",
+                ("T",), ("mu",), ("rheology_vft",), runtime="lavastruct.lava.extension:TemperatureViscosity",
+                active=lambda sc: sc.material.viscosity.law == "vft")
 
 
 @wp.func

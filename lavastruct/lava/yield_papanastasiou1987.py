@@ -19,9 +19,19 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..effects import Effect, FieldSpec
 from ..sph.kernels import FLUID, SphParams, wendland_f
 from ..sph.neighbours import interaction_pair, periodic_image
 from .yield_stress_dragoni1989 import dragoni1989_yield_stress
+
+#: Effect ``rheology.papanastasiou1987`` (step hooks: extension.py YieldViscosity).
+EFFECT = Effect("rheology.papanastasiou1987",
+                "Papanastasiou 1987, J. Rheol. 31:385 (regularised Bingham / Herschel-Bulkley)",
+                ("x", "v", "rho", "mass", "mu"), ("mu",), ("rheology_strain_rate", "rheology_papanastasiou1987"),
+                (FieldSpec("strain_rate", "float32", "1/s", "(N,)", "strain-rate norm sqrt(2 D:D)"),),
+                runtime="lavastruct.lava.extension:YieldViscosity",
+                active=lambda sc: sc.material.viscosity.yield_law != "none")
+
 
 TAU_CONSTANT = wp.constant(0)  # tau_y the kernel argument
 TAU_DRAGONI1989 = wp.constant(1)  # tau_y(T_i), Dragoni (1989)

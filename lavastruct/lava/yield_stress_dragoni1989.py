@@ -27,6 +27,18 @@ import math
 
 import warp as wp
 
+from ..effects import Effect, lava_effects
+
+#: Effect ``rheology.yield_dragoni1989``: no kernel of its own (a term of rheology_papanastasiou1987).
+EFFECT = Effect("rheology.yield_dragoni1989",
+                "Dragoni 1989, Bull. Volcanol. 51:88 (yield stress b (exp(c (T_L - T)) - 1), "
+                "evaluated inside rheology_papanastasiou1987: per particle from T where heat.temperature is active, "
+                "else once on the host at the initial temperature)",
+                lambda sc: ("T",) if "heat.temperature" in lava_effects(sc) else (), ("mu",), (),
+                active=lambda sc: (sc.material.viscosity.yield_law != "none"
+                                   and sc.material.viscosity.yield_stress_law == "dragoni1989"))
+
+
 EXP_BOUND = 60.0  # bound on c (T_L - T) (float32 range)
 
 

@@ -230,10 +230,11 @@ def _semantic_checks(scene: S.Scene, scene_dir: Path, errors: list[str]) -> None
     if not errors:
         _body_placement_checks(scene, errors)
     _relation_checks(scene, errors)
-    known = set(_effect_names())
-    for e in scene.effects_disable:
-        if e not in known:
-            errors.append(f"effects_disable: unknown effect {e!r} (known: {', '.join(sorted(known))})")
+    if scene.effects_disable:  # (the declarations are imported only to check a scene that names some)
+        known = set(_effect_names())
+        for e in scene.effects_disable:
+            if e not in known:
+                errors.append(f"effects_disable: unknown effect {e!r} (known: {', '.join(sorted(known))})")
     _probe_checks(scene, errors)
 
 
@@ -361,8 +362,9 @@ def _body_placement_checks(scene: S.Scene, errors: list[str]) -> None:
 
 
 def _effect_names():
-    from ..effects import EFFECTS
-    return [e.name for e in EFFECTS if e.optional]
+    """The effects a scene may name in effects_disable (the optional ones of the effect table)."""
+    from ..effects import all_effects
+    return [e.name for e in all_effects() if e.optional]
 
 
 def _body_checks(b, where: str, scene_dir: Path, errors: list[str], names: set) -> None:

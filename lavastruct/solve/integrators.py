@@ -221,8 +221,9 @@ class SemiImplicitSolver(_Base):
 
 def make_extensions(model, state) -> list:
     """The runtime extensions of the scene's active effects (in plan order), built once and shared by
-    the solvers. Each effect's class is named in the effect table (lavastruct/effects.py ``runtime``)
-    and imported only here, only when the effect is active (Newton only for scenes with bodies)."""
+    the solvers. Each effect's class is named by its declaration (``runtime``; lavastruct/effects.py
+    ``TABLE`` says where each is declared) and imported only here, only when the effect is active
+    (Newton only for scenes with bodies)."""
     from ..effects import runtime_class
 
     out, built = [], {}

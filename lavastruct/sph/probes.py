@@ -43,9 +43,29 @@ import logging
 import numpy as np
 import warp as wp
 
+from ..effects import Effect
 from ..solve.integrators import Extension
 from .kernels import FLUID, SphParams, wendland_w
 from .neighbours import neighbour_pair, periodic_image, wrap_periodic
+
+#: Effect ``probes`` (measurement only: reads the state at t^n, writes nothing the flow sees); step hooks:
+#: ProbeSampler below.
+EFFECT = Effect("probes", "Shepard-normalised SPH interpolation (Shepard 1968; Monaghan 1992 eq. 2.1) at [[probe]] "
+                "points, free-surface height from the kernel-sum threshold 0.5 (as DualSPHysics' MeasureTool, "
+                "Crespo et al. 2015, Comput. Phys. Commun. 187:204)",
+                ("x", "v", "rho", "p", "mass", "active"), (),
+                lambda sc: _probe_kernels(sc),
+                runtime="lavastruct.sph.probes:ProbeSampler",
+                active=lambda sc: bool(getattr(sc, "probe", None)))
+
+
+def _probe_kernels(scene) -> tuple[str, ...]:
+    """The kernels of the scene's probes: placement, point sums if any point probe, height levels if
+    any gauge, the ring row."""
+    q = {p.quantity for p in scene.probe}
+    return (("probe_place",) + (("probe_point",) if q & {"pressure", "velocity"} else ())
+            + (("probe_height_levels",) if "height" in q else ()) + ("probe_finish",))
+
 
 log = logging.getLogger("lavastruct")
 
