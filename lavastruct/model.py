@@ -106,20 +106,15 @@ class State:
         return State(**{k: wp.clone(getattr(self, k)) for k in self.ARRAYS},
                      extra={k: wp.clone(a) for k, a in self.extra.items()})
 
-    def assign(self, other: "State"):
-        """Copy every array of ``other`` into this State (device copies, no allocation)."""
-        for k in self.ARRAYS:
-            wp.copy(getattr(self, k), getattr(other, k))
-        for k, a in self.extra.items():
-            wp.copy(a, other.extra[k])
-
 
 @dataclass
 class Workspace:
     """What a step computes besides the solution, shared by the solvers of a run and by both States:
     the half step n* of the predictor-corrector, the rates, the viscosity, the time step and the health
     counters. Nothing here is part of the solution a step hands on, except what the stepper reads at
-    host syncs (dt, dt_log, health, vmax) and the viscosity a rheology sets at the start of each stage.
+    host syncs (dt, dt_log, health, vmax), the viscosity (a rheology sets it at the start of each stage;
+    constant otherwise) and T_half of a scene whose T only sets the viscosity (set once, constant); a
+    checkpoint keeps all of it.
 
     xh [m] vec3, vh [m/s] vec3, rhoh [kg/m^3], ph [Pa] (N,): the stage n*; a [m/s^2] vec3 (N,) and drho
     [kg/(m^3 s)] (N,): the rates of the stage last evaluated; mu [Pa s] (N,): dynamic viscosity of the
@@ -295,8 +290,9 @@ def device_bytes_per_particle(scene) -> float:
     plan = plan_effects(scene)
     s = scene.solver
     # model: mass, kind, v_wall, wall_nd (36); two States: x, v, rho, p, active (2 x 36); the Workspace: xh, vh,
-    # rhoh, ph, a, drho, mu (52)
-    per = 36 + 2 * 36 + 52
+    # rhoh, ph, a, drho, mu (52); each solver's wet mask (4)
+    n_solvers = 2 if s.scheme == "auto" else 1
+    per = 36 + 2 * 36 + 52 + 4 * n_solvers
     size = {"vec3": 12, "float32": 4, "int32": 4}
     state_names = {"x", "v", "rho", "p", "a", "drho", "mu", "active", "mass", "kind", "v_wall"}
     for spec in plan.fields:

@@ -1,11 +1,13 @@
 """The stepper: the solvers of a scene's schemes and the effects they share, advancing the run's two
 States (double-buffered, as Newton's: each step reads one and writes the other, then they swap) by
-chunks of steps between host syncs, each step replayed from a captured CUDA graph.
+chunks of steps between host syncs; on CUDA (and not for a coupled scene whose dt is not held) each step
+is replayed from a captured CUDA graph.
 
-Between two syncs ``advance(n)`` only launches kernels (or replays a graph). The first step of a
-scheme runs uncaptured (it compiles modules and sizes the hash grid); the next is recorded and its
-graph serves the following steps of the same direction (one graph per scheme, held-dt rung and
-direction: state 0 -> 1 or 1 -> 0, as the arrays a graph reads and writes are fixed when it is recorded).
+Between two syncs ``advance(n)`` only launches kernels (or replays a graph). There is one graph per
+scheme, held-dt rung and direction (state 0 -> 1 or 1 -> 0: the arrays a graph reads and writes are fixed
+when it is recorded). The first step of each runs uncaptured (it compiles modules and sizes the hash
+grid), then the same step is recorded without running, and the graph serves the following steps of that
+key.
 
 Held dt (``solver.dt_hold``). Newton's SolverXPBD takes dt as a host float, so a step with bodies
 that reads dt back from the device (one read per step) cannot be captured. In hold mode the host

@@ -26,9 +26,14 @@ from lavastruct.scene.loader import load_scene
 from lavastruct.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENES = [("dam_break", []), ("poiseuille", ['solver.scheme="semi_implicit"']),
-          ("crucible_incline", ["solver.dp=0.04"]), ("wall_impact_small", []),
-          ("spheric_test2", ["solver.dp=0.1"]), ("dam_break_viscous", ["solver.dp=0.04"])]
+SCENES = [("dam_break", [], False), ("poiseuille", ['solver.scheme="semi_implicit"'], False),
+          ("crucible_incline", ["solver.dp=0.04"], False),
+          # T only sets the viscosity (VFT, no heat transfer): the step carries T over to state_out
+          ("crucible_incline", ["solver.dp=0.04", 'heat.conduction="none"', 'heat.cooling="none"'], False),
+          ("wall_impact_small", [], False),
+          ("wall_impact_small", ['solver.dt_hold="on"'], True),  # a held host dt: Newton stepped with it
+          ("spheric_test2", ["solver.dp=0.1"], False), ("dam_break_viscous", ["solver.dp=0.04"], False)]
+IDS = ["dam_break", "poiseuille-si", "crucible", "crucible-vft-only", "wall", "wall-held-dt", "spheric", "viscous"]
 SENTINEL_INT = -7
 
 
@@ -53,16 +58,17 @@ def _unwritten(state) -> dict:
     return bad
 
 
-@pytest.mark.parametrize("name,ov", SCENES, ids=[n for n, _ in SCENES])
-def test_a_step_writes_all_of_state_out_and_reads_state_in(name, ov):
+@pytest.mark.parametrize("name,ov,held", SCENES, ids=IDS)
+def test_a_step_writes_all_of_state_out_and_reads_state_in(name, ov, held):
     sim = Simulation(load_scene(ROOT / "scenarios" / f"{name}.toml", ov), DEVICE)
     sim.advance(2)  # past the first step (hash-grid sizing) and into both directions
     sp = sim.stepper
     s_in, s_out = sp.states[sp.cur], sp.states[1 - sp.cur]
     nf = sim.model.n_fluid
     before = {k: a.numpy().copy() for k, a in _arrays(s_in).items()}
+    dt = 0.5 * float(sim.work.dt_log.numpy()[0]) if held else None  # half the last limit
     _poison(s_out)
-    sim.solvers[sim.scheme].step(s_in, s_out, None)
+    sim.solvers[sim.scheme].step(s_in, s_out, dt)
     assert _unwritten(s_out) == {}, f"{name}: elements of state_out the step did not write"
     for k, a in _arrays(s_in).items():
         now = a.numpy()
@@ -70,6 +76,18 @@ def test_a_step_writes_all_of_state_out_and_reads_state_in(name, ov):
         assert np.array_equal(now[rows], before[k][rows]), f"{name}: the step wrote state_in.{k} (fluid rows)"
     assert float(s_out.t.numpy()[0]) > float(s_in.t.numpy()[0])
     assert int(s_out.step.numpy()[0]) == int(s_in.step.numpy()[0]) + 1
+    if held:
+        assert float(s_out.t.numpy()[0] - s_in.t.numpy()[0]) == pytest.approx(dt, rel=1e-6)
+        assert sim.solvers[sim.scheme].dt_host == pytest.approx(dt)
+
+
+def test_a_step_refuses_a_dt_that_is_not_positive():
+    """dt = None is adaptive; a held dt must be > 0 (a 0 would move the fluid by its own dt and not the bodies)."""
+    sim = Simulation(load_scene(ROOT / "scenarios" / "dam_break.toml"), DEVICE)
+    sp = sim.stepper
+    for bad in (0.0, -1e-4):
+        with pytest.raises(ValueError, match="dt must be > 0"):
+            sim.solvers[sim.scheme].step(sp.states[0], sp.states[1], bad)
 
 
 def test_the_stepper_swaps_the_two_states():

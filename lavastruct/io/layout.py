@@ -121,7 +121,8 @@ class Boundary:
 class Frames:
     """``/frames/NNNNNN`` (:func:`frame_key`): one group per output time, fluid particles only (N rows).
 
-    Every field of the state is stored under its own name except :data:`NOT_STORED` (the rates); the
+    Every field of the State (model.State: x, v, rho, p, active, T) and of the step's Workspace (mu and
+    the effects' work fields) is stored under its own name except :data:`NOT_STORED` (the rates); the
     active effects add theirs (e.g. temperature ``T`` (N,) f4 [K]), README "Output layout"."""
 
     GROUP = "frames"
@@ -143,7 +144,7 @@ class Frames:
     #: candidate names of the temperature field of the heat effects (K), first present wins
     TEMPERATURE = (Item("T", "K", ("N",), "f4", "temperature (heat effects)"),
                    Item("temperature", "K", ("N",), "f4", "temperature (older name)"))
-    #: state fields that are never written to a frame (rates of the step)
+    #: Workspace fields that are never written to a frame (rates of the step)
     NOT_STORED = ("a", "drho")
     #: datasets that are not per-fluid-particle fields (positions, the flag, the boundary and body arrays)
     NOT_FIELDS = (X, ACTIVE, BOUNDARY_P, BODY_P, BODY_FORCE, BODY_POSE)
@@ -291,8 +292,9 @@ class Checkpoint:
     """``checkpoint.h5``: the full state of a run at one step, written atomically (write_checkpoint).
 
     Root datasets: STATE (every particle, fluid then boundary: Ntot rows, the device arrays as they
-    are) and the effects' fields (state.extra) under their names; /more: the rest of what a step depends
-    on (Simulation._checkpoint), /bodies: the rigid-body state (NewtonCoupling.checkpoint_arrays)."""
+    are) and the effects' fields (the State's and the Workspace's extra) under their names; /more: the
+    rest of what a step depends on (Recorder.checkpoint), /bodies: the rigid-body state
+    (NewtonCoupling.checkpoint_arrays)."""
 
     FORMAT = "lavastruct-checkpoint"
     A_FORMAT = Root.FORMAT
@@ -302,7 +304,7 @@ class Checkpoint:
     RUN = Item("run", "", (), "json", "host counters of the run loop and the row counts of result.h5")
     SCENE = Item("scene", "", (), "json", "the resolved scene")
     ATTRS = _names(A_FORMAT, T, STEP, DT, RUN, SCENE)
-    #: the state arrays at the root, under the name of the State field they hold
+    #: the arrays at the root, under the name of the State field they hold (mu: the Workspace's)
     STATE = (Item(Frames.X, "m", ("Ntot", 3), "f4", "positions"),
              Item(Frames.V, "m/s", ("Ntot", 3), "f4", "velocities"),
              Item(Frames.RHO, "kg/m^3", ("Ntot",), "f4", "densities"),

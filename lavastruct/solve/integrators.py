@@ -39,7 +39,7 @@ class Extension:
       before_rates(solver, stage)  after the boundary pass, before the fluid rates
                                    (e.g. viscosity from temperature; body particles placed)
       after_rates(solver, stage)   after the fluid rates (e.g. conduction rates, loads on bodies;
-                                   a thermal dt limit goes to state.dt_terms[3] at stage 0)
+                                   a thermal dt limit goes to work.dt_terms[3] at stage 0)
       predict(solver)              after the predictor (half-step of own fields, into the Workspace)
       correct(solver)              after the corrector (own fields of state_out, body update)
     ``uses_thermal_dt`` makes compute_dt apply the C4 condition. Constructed as ``cls(model, state,
@@ -85,8 +85,11 @@ class _Base:
         self.dt_host = None
 
     def _start(self, state_in, state_out, dt):
-        """Bind the step's States and dt: the device takes ``dt`` [s] (held) or its own limit (None)."""
-        self.state_in, self.state_out, self.dt_host = state_in, state_out, dt
+        """Bind the step's States and dt: the device takes ``dt`` [s] (held, > 0) or its own limit (None)."""
+        if dt is not None and not float(dt) > 0.0:
+            raise ValueError(f"step(state_in, state_out, dt): dt must be > 0 s or None (adaptive), not {dt!r}")
+        self.state_in, self.state_out = state_in, state_out
+        self.dt_host = None if dt is None else float(dt)
         self.work.dt_hold.fill_(0.0 if dt is None else float(dt))
         wp.launch(F.reset_dt_terms, dim=4, device=self.model.device, inputs=[self.work.dt_terms])
 
