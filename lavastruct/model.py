@@ -106,6 +106,13 @@ class State:
         return State(**{k: wp.clone(getattr(self, k)) for k in self.ARRAYS},
                      extra={k: wp.clone(a) for k, a in self.extra.items()})
 
+    def assign(self, other: "State"):
+        """Copy every array of ``other`` into this State (device copies, no allocation)."""
+        for k in self.ARRAYS:
+            wp.copy(getattr(self, k), getattr(other, k))
+        for k, a in self.extra.items():
+            wp.copy(a, other.extra[k])
+
 
 @dataclass
 class Workspace:
@@ -315,6 +322,8 @@ def device_bytes_per_particle(scene) -> float:
         k_max = slots if lin.operator == "assembled" else 1
         k_w = slots if implicit else 0
         per += 24  # v_new, rhs
+        if lin.warm_start and lin.extrapolate:
+            per += 12  # v_prev of the extrapolated guess (solve/initial_guess.py)
         per += 8 * k_max + 8 * max(k_w, 0) * 2 + 4 + 4  # cols/vals, wall and mirror ELL rows, their counts
         per += 24 + 4 + 4 + 12 + 4 + 48  # known, sb, count, wall_diag, wall_rhs, dinv, r, z, p, ap
         if implicit:

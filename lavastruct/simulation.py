@@ -192,6 +192,14 @@ class Simulation:
             if name in arrays:
                 put(arr, name)
         put(w.dt, "dt_array")
+        si = self.solvers.get("semi_implicit")
+        if si is not None and si.extrapolate:
+            if "previous_v" in arrays:  # u^(n-1), t^(n-1) of the extrapolated guess
+                put(si.v_prev, "previous_v")
+                put(si.t_prev, "previous_t")
+            else:  # a checkpoint of before the guess: the first step after it starts from u^n
+                wp.copy(si.v_prev, st.v)
+                wp.copy(si.t_prev, st.t)
         put(self.model.v_wall, "model_v_wall")
         put(self.model.wall_nd, "model_wall_nd")
         si = self.solvers.get("semi_implicit")

@@ -290,6 +290,28 @@ def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
     assert r.returncode == 2 and "different scene" in r.stderr and "material.viscosity.nu" in r.stderr
 
 
+def test_resume_of_a_semi_implicit_lava_run_equals_the_uninterrupted_run(tmp_path):
+    """The semi-implicit scheme with the lava at the viscosity cap: besides the State and the Workspace, a
+    step reads the linear solver's previous velocity and time (the extrapolated initial guess,
+    solve/initial_guess.py). A run stopped at t_end = 0.003 s and resumed to 0.006 s writes the frames and
+    diagnostics of the uninterrupted run bit for bit (CPU: fixed kernel order)."""
+    crucible = ROOT / "scenarios" / "crucible_incline.toml"
+    ov = ["--set", "solver.dp=0.05", "--set", "fluid.0.temperature=1100", "--set", 'solver.scheme="semi_implicit"',
+          "--set", "output.interval=0.001", "--set", "output.checkpoint_every_steps=5"]
+    ref, cut = tmp_path / "ref", tmp_path / "cut"
+    r = run_proc("run", crucible, "--out", ref, "--no-progress", *ov, "--set", "solver.t_end=0.006")
+    assert r.returncode == 0, r.stderr
+    r = run_proc("run", crucible, "--out", cut, "--no-progress", *ov, "--set", "solver.t_end=0.003")
+    assert r.returncode == 0, r.stderr
+    r = run_proc("run", crucible, "--out", cut, "--no-progress", "--resume", *ov, "--set", "solver.t_end=0.006")
+    assert r.returncode == 0, r.stderr
+    a, b = _read_all(ref / "result.h5"), _read_all(cut / "result.h5")
+    assert sorted(a) == sorted(b)
+    differ = [k for k in a if not (a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True))]
+    assert not differ, differ
+    assert any(k.endswith("/T") for k in a) and "diagnostics/cg_iterations" in a
+
+
 def test_checkpoint_is_atomic_and_complete(tmp_path):
     from lavastruct.io.hdf5 import read_checkpoint
 

@@ -65,7 +65,11 @@ class LinearSolverConfig:
     max_iterations: int = param(500, doc="iterations per solve before it is reported as not converged", gt=0)
     operator: str = param("assembled", choices=("assembled", "matrix_free"),
                           doc="assemble the Morris operator once per solve (ELL rows) or recompute it in every product")
-    warm_start: bool = param(True, doc="start from the current velocity")
+    warm_start: bool = param(True, doc="start each solve from a known velocity (u^n for the predictor, u* for the "
+                                       "corrector) instead of the right-hand side")
+    extrapolate: bool = param(True, doc="with warm_start: start from the line through the two latest velocities "
+                                        "instead (u^n + (dt/2)(u^n - u^(n-1))/(t^n - t^(n-1)), 2 u* - u^n; "
+                                        "solve/initial_guess.py): fewer iterations, the same tolerance")
     implicit_walls: bool = param(True, doc="solve the no-slip wall velocity (solver.noslip) with the unknowns "
                                            "(non-symmetric: BiCGSTAB; assembled operator only) instead of lagging "
                                            "it one stage (symmetric: CG)")

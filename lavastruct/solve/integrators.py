@@ -26,6 +26,7 @@ import warp as wp
 
 from ..effects import boundary_pass, skips_dry_boundary
 from ..sph import fluid as F
+from . import initial_guess as G
 from .linear import ViscousSolver
 
 
@@ -212,16 +213,25 @@ class ExplicitSolver(_Base):
 class SemiImplicitSolver(_Base):
     name = "semi_implicit"
 
-    def __init__(self, model, work, extensions=()):
+    def __init__(self, model, work, extensions=(), state=None):
+        """``state``: the State at t = 0 (the first previous velocity of the extrapolated guess)."""
         super().__init__(model, work, extensions)
         self.linear = ViscousSolver(model, model.scene.solver.linear, wet=self.wet)
         self.v_new = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.rhs = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.viscous = model.plan.has("viscosity.morris1997")
+        lin = model.scene.solver.linear
+        self.extrapolate = bool(lin.warm_start and lin.extrapolate and self.viscous)
+        #: u^(n-1) [m/s] vec3 (N,) and t^(n-1) [s] float64 (1,): the state_in velocity and time of this solver's
+        #: previous step, for the extrapolated guess (solve/initial_guess.py); kept here, so that state_out stays
+        #: an output only. Equal to the state at t = 0 before the first step (the guess is then u^n).
+        self.v_prev = wp.clone(state.v) if self.extrapolate else None
+        self.t_prev = wp.clone(state.t) if self.extrapolate else None
 
     def step(self, state_in, state_out, dt: float | None = None):
         m, w, si, so = self.model, self.work, state_in, state_out
-        warm = m.scene.solver.linear.warm_start
+        lin = m.scene.solver.linear
+        warm, extrapolate = lin.warm_start, self.extrapolate
         self._start(state_in, state_out, dt)
         # 1) inviscid rates at n (grid built on x^n)
         self._rates(0, 0)
@@ -230,7 +240,12 @@ class SemiImplicitSolver(_Base):
         self._predict()
         if self.viscous:
             wp.copy(self.v_new, w.vh)  # the right-hand side
-            if warm:
+            if extrapolate:  # u^n + c (u^n - u^(n-1)); then u^n, t^n become the next step's previous
+                wp.launch(G.guess_extrapolate_time, dim=m.n, device=m.device,
+                          inputs=[si.v, self.v_prev, si.t, self.t_prev, w.dt, 0.5], outputs=[w.vh])
+                wp.copy(self.v_prev, si.v)
+                wp.copy(self.t_prev, si.t)
+            elif warm:
                 wp.copy(w.vh, si.v)
             self.linear.solve(self.grid, si.x, si.rho, w.mu, si.v, si.active, w.dt, 0.5, self.v_new, w.vh)
         # 3) inviscid rates at n*
@@ -240,7 +255,10 @@ class SemiImplicitSolver(_Base):
                   outputs=[self.v_new])
         if self.viscous:
             wp.copy(self.rhs, self.v_new)
-            if warm:
+            if extrapolate:  # 2 u* - u^n
+                wp.launch(G.guess_extrapolate_half, dim=m.n, device=m.device, inputs=[w.vh, si.v],
+                          outputs=[self.v_new])
+            elif warm:
                 wp.copy(self.v_new, w.vh)
             self.linear.solve(self.grid, w.xh, w.rhoh, w.mu, w.vh, si.active, w.dt, 1.0, self.rhs, self.v_new)
         wp.launch(F.corrector_semi_implicit, dim=m.n, device=m.device,
@@ -276,5 +294,5 @@ def make_solver(model, state, work, scheme: str | None = None, extensions=None):
     if scheme == "explicit":
         return ExplicitSolver(model, work, ext)
     if scheme == "semi_implicit":
-        return SemiImplicitSolver(model, work, ext)
+        return SemiImplicitSolver(model, work, ext, state)
     raise ValueError(f"unknown scheme {scheme!r}")
