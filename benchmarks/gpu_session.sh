@@ -54,12 +54,13 @@ fi
 if [ "$part" = issue15 ] || [ "$part" = issue15+coupled ]; then
   # issue 15: ms/step before (the baseline tree) and after (this tree), same machine, same call, ratios in the JSON
   base=${BASE_TREE:-.base}
-  timeout ${I15_CAP_TIMEOUT:-260} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
+  timeout ${I15_CAP_TIMEOUT:-320} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
     --set fluid.0.temperature=1100 --steps ${I15_CAP_STEPS:-60} --warmup 3 --timeout 120 \
     --variant before_si=semi_implicit --tree "$base" --variant after_si=semi_implicit \
+    --variant after_si_warm=semi_implicit --set solver.linear.extrapolate=false \
     --variant before_ex=explicit --tree "$base" --variant after_ex=explicit \
     --out "$OUT/run_crucible_cap_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -8
-  timeout ${I15_WALL_TIMEOUT:-200} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
+  timeout ${I15_WALL_TIMEOUT:-190} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
     --steps ${I15_WALL_STEPS:-300} --warmup 5 --timeout 95 --variant before=explicit --tree "$base" \
     --variant after=explicit --out "$OUT/run_wall_impact_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -6
 fi
