@@ -312,6 +312,24 @@ def test_resume_of_a_semi_implicit_lava_run_equals_the_uninterrupted_run(tmp_pat
     assert any(k.endswith("/T") for k in a) and "diagnostics/cg_iterations" in a
 
 
+def test_resume_of_a_wall_with_resting_tiles_equals_the_uninterrupted_run(tmp_path):
+    """Resting tiles: Newton's sticky contact matching keeps the previous step's contacts, so a checkpoint
+    must hold them too (coupling/newton_coupling.py _newton_history). Without them the resumed tiles'
+    velocities differed from the uninterrupted run's by up to 2.5e-4 m/s; with them, bit for bit."""
+    wall = ROOT / "scenarios" / "wall_impact_small.toml"
+    ov = ["--set", "output.interval=0.005", "--set", "output.checkpoint_every_steps=5"]
+    ref, cut = tmp_path / "ref", tmp_path / "cut"
+    for out, extra in ((ref, ["--set", "solver.t_end=0.02"]), (cut, ["--set", "solver.t_end=0.01"]),
+                       (cut, ["--resume", "--set", "solver.t_end=0.02"])):
+        r = run_proc("run", wall, "--out", out, "--no-progress", *ov, *extra)
+        assert r.returncode == 0, r.stderr
+    a, b = _read_all(ref / "result.h5"), _read_all(cut / "result.h5")
+    assert sorted(a) == sorted(b)
+    differ = [k for k in a if not (a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True))]
+    assert not differ, differ
+    assert sum(k.startswith("bodies/tile_") and k.endswith("/velocity") for k in a) == 6  # the 3 x 2 wall
+
+
 def test_checkpoint_is_atomic_and_complete(tmp_path):
     from lavastruct.io.hdf5 import read_checkpoint
 

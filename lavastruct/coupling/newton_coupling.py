@@ -57,6 +57,10 @@ from . import kernels as K
 
 
 
+#: checkpoint names of Newton's arrays between steps (NewtonCoupling._newton_history)
+NEWTON_PREFIX = "newton."
+
+
 class NewtonCoupling(Extension):
     needs_host_dt = True
 
@@ -393,7 +397,37 @@ class NewtonCoupling(Extension):
                     sum_F=self.sum_F.numpy(), sum_Tc=self.sum_Tc.numpy(), sum_Tb=self.sum_Tb.numpy(),
                     sum_dt=self.sum_dt.numpy(), peak_F=self.peak_F.numpy(), peak_mag=self.peak_mag.numpy(),
                     peak_t=self.peak_t.numpy(), wall_peak_F=self.wall_peak_F.numpy(),
-                    wall_peak_mag=self.wall_peak_mag.numpy(), wall_peak_t=self.wall_peak_t.numpy())
+                    wall_peak_mag=self.wall_peak_mag.numpy(), wall_peak_t=self.wall_peak_t.numpy(),
+                    **{NEWTON_PREFIX + k: a.numpy() for k, a in self._newton_history().items()})
+
+    def _newton_history(self) -> dict:
+        """Newton's own state between steps, by attribute path: every Warp array of the collision pipeline,
+        its contacts and the rigid solver (the model's excluded: it is rebuilt from the scene). Sticky contact
+        matching keeps the contacts of the previous step there: a resume without them re-detected the
+        contacts afresh and the resting tiles' velocities differed by up to 2.5e-4 m/s from the uninterrupted
+        run (tests/test_reliability.py)."""
+        out: dict = {}
+        seen: set = set()
+
+        def walk(obj, path, depth):
+            if id(obj) in seen or depth > 4:
+                return
+            seen.add(id(obj))
+            for k, v in vars(obj).items():
+                if k == "model":
+                    continue
+                if isinstance(v, wp.array):
+                    if v.size > 0 and id(v) not in seen:
+                        seen.add(id(v))
+                        out[f"{path}.{k}"] = v
+                elif hasattr(v, "__dict__") and type(v).__module__.startswith("newton"):
+                    walk(v, f"{path}.{k}", depth + 1)
+
+        for name in ("pipeline", "contacts", "solver"):
+            obj = getattr(self, name, None)
+            if obj is not None:
+                walk(obj, name, 0)
+        return out
 
     def restore(self, arrays: dict, state):
         """Load a checkpoint's rigid-body state (the arrays of checkpoint_arrays) back into Newton's state
@@ -411,6 +445,11 @@ class NewtonCoupling(Extension):
         for name in ("F_app", "T_app", "impulse", "released", "status", "sum_F", "sum_Tc", "sum_Tb", "sum_dt",
                      "peak_F", "peak_mag", "peak_t", "wall_peak_F", "wall_peak_mag", "wall_peak_t"):
             put(getattr(self, name), name)
+        history = self._newton_history()  # absent from checkpoints of before: contacts re-detected
+        for key, a in arrays.items():
+            dst = history.get(key[len(NEWTON_PREFIX):]) if key.startswith(NEWTON_PREFIX) else None
+            if dst is not None and tuple(np.shape(a))[:dst.ndim] == tuple(dst.shape):  # vec types: (n, 3) = (n,)
+                dst.assign(np.asarray(a))
         self._place(self.s0.body_q, state.x, state.v)
 
     def frame_arrays(self, state) -> dict:
