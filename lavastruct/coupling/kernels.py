@@ -13,14 +13,17 @@ from __future__ import annotations
 import warp as wp
 
 from ..motion import BIT as _BIT
-from ..sph.kernels import FLUID, SphParams, morris_coefficient, pair_viscosity, pressure_pair_force, wendland_f
-from ..sph.neighbours import interaction_pair, minimum_image, periodic_image, wrap_periodic
+from ..sph.kernels import SphParams, morris_coefficient, pair_viscosity, pressure_pair_force, wendland_f
+from ..sph.neighbours import active_fluid, make_neighbour_sum, minimum_image, particle_fields, wrap_periodic
 
 # motion bits of /bodies/<name>/status: the one table is lavastruct/motion.py
 SLID = wp.constant(_BIT["slid"])
 LIFTED = wp.constant(_BIT["lifted"])
 TOPPLED = wp.constant(_BIT["toppled"])
 RELEASED = wp.constant(_BIT["released"])
+
+BodyLoadFields = particle_fields("mass", "rho", "p", "v", "mu")
+BodyViscousFields = particle_fields("mass", "rho", "v", "mu")
 
 
 @wp.kernel
@@ -71,6 +74,42 @@ def body_place(P: SphParams, pose: wp.array(dtype=wp.transform), body_qd: wp.arr
     wall_nd[i] = wp.vec4(nw[0], nw[1], nw[2], depth[b])
 
 
+@wp.struct
+class BodyParticle:
+    """Body particle b as its fluid neighbours see it: mass [kg], pressure [Pa] (body_loads), density [kg/m^3]
+    and velocity [m/s] (the pair terms of body_loads and body_viscous_implicit); viscosity: whether
+    body_loads adds the viscous term."""
+
+    mi: float
+    pi: float
+    rhoi: float
+    vi: wp.vec3
+    viscosity: int
+
+
+@wp.func(inline=True)
+def body_load_pair(P: SphParams, pf: BodyLoadFields, a: BodyParticle, acc: wp.vec3, j: int, rij: wp.vec3, r2: float):
+    f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+    mj = pf.mass[j]
+    acc += pressure_pair_force(a.mi, mj, a.pi, a.rhoi, pf.p[j], pf.rho[j], f * rij)
+    if a.viscosity != 0:
+        kjb = morris_coefficient(pair_viscosity(pf.mu[j], pf.mu[j], P), a.mi, pf.rho[j], a.rhoi, f, r2, P.eta2)
+        acc += mj * kjb * (pf.v[j] - a.vi)
+    return acc
+
+
+@wp.func(inline=True)
+def body_viscous_pair(P: SphParams, pf: BodyViscousFields, a: BodyParticle, acc: wp.vec3, j: int, rij: wp.vec3,
+                      r2: float):
+    f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+    kjb = morris_coefficient(pair_viscosity(pf.mu[j], pf.mu[j], P), a.mi, pf.rho[j], a.rhoi, f, r2, P.eta2)
+    return acc + pf.mass[j] * kjb * (pf.v[j] - a.vi)
+
+
+_body_load_sum = make_neighbour_sum(body_load_pair, active_fluid)
+_body_viscous_sum = make_neighbour_sum(body_viscous_pair, active_fluid)
+
+
 @wp.kernel
 def body_loads(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
@@ -83,31 +122,9 @@ def body_loads(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.
                 the pair, as fluid_rates does for wall neighbours; only if include_viscosity)."""
     tid = wp.tid()
     i = start + tid
-    xi = x[i]
-    mi = mass[i]
-    pi = p[i]
-    rhoi = rho[i]
-    vi = v[i]
-    acc = wp.vec3(0.0, 0.0, 0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] != FLUID or active[j] == 0:
-                continue
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
-            mj = mass[j]
-            acc += pressure_pair_force(mi, mj, pi, rhoi, p[j], rho[j], f * rij)
-            if include_viscosity != 0:
-                kjb = morris_coefficient(pair_viscosity(mu[j], mu[j], P), mi, rho[j], rhoi, f, r2, P.eta2)
-                acc += mj * kjb * (v[j] - vi)
-    force[tid] = acc
+    fields = BodyLoadFields(x=x, kind=kind, active=active, mass=mass, rho=rho, p=p, v=v, mu=mu)
+    b = BodyParticle(mi=mass[i], pi=p[i], rhoi=rho[i], vi=v[i], viscosity=include_viscosity)
+    force[tid] = _body_load_sum(grid, P, fields, x[i], P.support, b, wp.vec3(0.0, 0.0, 0.0))
 
 
 @wp.kernel
@@ -125,29 +142,12 @@ def body_viscous_implicit(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.ve
     sph/viscous_implicit.py wall_mirror_assemble). Exact up to the linear solver's residual."""
     tid = wp.tid()
     i = start + tid
-    xi = x[i]
-    mi = mass[i]
-    rhoi = rho[i]
     vi = v_wall_stage[i]
     if implicit_walls != 0:
         vi = known[i] - sb[i]
-    acc = wp.vec3(0.0, 0.0, 0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] != FLUID or active[j] == 0:
-                continue
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
-            kjb = morris_coefficient(pair_viscosity(mu[j], mu[j], P), mi, rho[j], rhoi, f, r2, P.eta2)
-            acc += mass[j] * kjb * (v_fluid[j] - vi)
-    force[tid] = force[tid] + acc
+    fields = BodyViscousFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=v_fluid, mu=mu)
+    b = BodyParticle(mi=mass[i], pi=0.0, rhoi=rho[i], vi=vi, viscosity=1)  # the pressure is not read
+    force[tid] = force[tid] + _body_viscous_sum(grid, P, fields, x[i], P.support, b, wp.vec3(0.0, 0.0, 0.0))
 
 
 @wp.kernel

@@ -40,11 +40,13 @@ import numpy as np
 import warp as wp
 
 from ..sph.kernels import FLUID, SphParams, wendland_f, wendland_w
-from ..sph.neighbours import interaction_pair, pair_within, periodic_image
+from ..sph.neighbours import active_any, active_solid, make_neighbour_sum, pair_within, particle_fields
 from .heat_cleary_monaghan1999 import particle_volume
 
 SIGMA_SB = 5.670374419e-8  # W/(m^2 K^4), CODATA 2018
 _SIGMA_SB = wp.constant(SIGMA_SB)  # the same, for the kernel
+
+ColourFields = particle_fields("mass", "rho")
 
 
 def surface_lattice_constants(h_factor: float, grad_scale: float, threshold: float) -> tuple[float, float]:
@@ -82,27 +84,45 @@ def surface_lattice_constants(h_factor: float, grad_scale: float, threshold: flo
     return c_full, s_lat
 
 
+@wp.func(inline=True)
+def found(P: SphParams, pf: ColourFields, a: int, acc: int, j: int, rij: wp.vec3, r2: float):
+    """Pair term of the solid scan: 1 once a solid lies in the ball."""
+    return 1
+
+
+_solid_scan = make_neighbour_sum(found, active_solid, pair_within)
+
+
 @wp.func
-def solid_ahead(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
-                active: wp.array(dtype=wp.int32), xi: wp.vec3, n: wp.vec3, offset: float, radius: float):
+def solid_ahead(grid: wp.uint64, P: SphParams, pf: ColourFields, xi: wp.vec3, n: wp.vec3, offset: float,
+                radius: float):
     """1 if a boundary (solid) particle lies in the ball of radius h centred at x_i + h n, n the
     outward unit normal -grad c / |grad c|: the kernel-sum deficit then faces a solid, not air
     (a scan region in the spirit of Marrone et al. 2010, J. Comput. Phys. 229:3652, restricted
-    to solid neighbours so that the fluid second layer of a curved surface stays flagged)."""
-    centre = xi + offset * n
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if active[j] == 0 or kind[j] == FLUID:
-                continue
-            d, d2, inside = pair_within(centre + sh, x[j], radius)
-            if inside:
-                return 1
-    return 0
+    to solid neighbours so that the fluid second layer of a curved surface stays flagged).
+    The scan queries the periodic images of the ball's centre within its radius."""
+    return _solid_scan(grid, P, pf, xi + offset * n, radius, 0, int(0))
+
+
+@wp.struct
+class ColourSums:
+    """The colour sum c_i = sum_j V_j W_ij (self term included) and its gradient sum_j V_j grad W_ij."""
+
+    c: float
+    grad: wp.vec3
+    pad: wp.vec2  # unused: keeps the struct above 16 bytes (neighbours.make_neighbour_sum)
+
+
+@wp.func(inline=True)
+def colour_pair(P: SphParams, pf: ColourFields, vol_solid: float, s: ColourSums, j: int, rij: wp.vec3, r2: float):
+    r = wp.sqrt(r2)
+    Vj = particle_volume(j, pf.mass, pf.rho, pf.kind, vol_solid)
+    s.c += Vj * wendland_w(r, P.h, P.alpha_d)
+    s.grad += Vj * wendland_f(r, P.h, P.alpha_f) * rij
+    return s
+
+
+_colour_sums = make_neighbour_sum(colour_pair, active_any)
 
 
 @wp.kernel
@@ -122,28 +142,15 @@ def heat_surface_cooling(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
         return
     xi = x[i]
     Vi = mass[i] / rho[i]
-    c = Vi * wendland_w(0.0, P.h, P.alpha_d)
-    grad = wp.vec3(0.0, 0.0, 0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if active[j] == 0:
-                continue
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            r = wp.sqrt(r2)
-            Vj = particle_volume(j, mass, rho, kind, vol_solid)
-            c += Vj * wendland_w(r, P.h, P.alpha_d)
-            grad += Vj * wendland_f(r, P.h, P.alpha_f) * rij
+    fields = ColourFields(x=x, kind=kind, active=active, mass=mass, rho=rho)
+    s = ColourSums()
+    s.c = Vi * wendland_w(0.0, P.h, P.alpha_d)
+    s = _colour_sums(grid, P, fields, xi, P.support, vol_solid, s)
     A = float(0.0)
+    grad = s.grad
     gl = wp.length(grad)
-    if c < c_cut and gl > 0.0:
-        if solid_ahead(grid, P, x, kind, active, xi, -grad / gl, P.h, P.h) == 0:
+    if s.c < c_cut and gl > 0.0:
+        if solid_ahead(grid, P, fields, xi, -grad / gl, P.h, P.h) == 0:
             A = Vi * gl * inv_s_lat
     area[i] = A
     Ti = T[i]

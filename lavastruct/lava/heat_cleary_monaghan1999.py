@@ -20,11 +20,14 @@ from __future__ import annotations
 import warp as wp
 
 from ..sph.kernels import FLUID, SphParams, mirror_height, mirror_ratio, wendland_f, wendland_w
-from ..sph.neighbours import interaction_pair, neighbour_pair, periodic_image
+from ..sph.neighbours import ShepardSums, active_any, active_fluid, make_neighbour_sum, neighbour_pair, particle_fields
 
 MODE_FLUID = wp.constant(0)
 MODE_FIXED = wp.constant(1)
 MODE_CONDUCTING = wp.constant(2)
+
+ConductionFields = particle_fields("mass", "rho", "T", "k_th")
+WallTemperatureFields = particle_fields("T")
 
 
 @wp.func
@@ -45,6 +48,26 @@ def conduction_pair(k_i: float, k_j: float, T_i: float, T_j: float, V_j: float, 
     return V_j * 4.0 * k_i * k_j / s * (T_i - T_j) * f * r2 / (r2 + eta2)
 
 
+@wp.struct
+class ConductionArgs:
+    """Particle i in the conduction pair term: its conductivity and temperature; vol_solid (dp^3, the volume
+    of a solid particle)."""
+
+    ki: float
+    Ti: float
+    vol_solid: float
+
+
+@wp.func(inline=True)
+def conduction_term(P: SphParams, pf: ConductionFields, a: ConductionArgs, acc: float, j: int, rij: wp.vec3, r2: float):
+    f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+    Vj = particle_volume(j, pf.mass, pf.rho, pf.kind, a.vol_solid)
+    return acc + conduction_pair(a.ki, pf.k_th[j], a.Ti, pf.T[j], Vj, f, r2, P.eta2)
+
+
+_conduction_sum = make_neighbour_sum(conduction_term, active_any)
+
+
 @wp.kernel
 def heat_conduction_cleary_monaghan1999(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3),
                                         rho: wp.array(dtype=float), mass: wp.array(dtype=float),
@@ -60,31 +83,29 @@ def heat_conduction_cleary_monaghan1999(grid: wp.uint64, P: SphParams, x: wp.arr
     if active[i] == 0 or mi == MODE_FIXED:
         dTdt[i] = 0.0
         return
-    xi = x[i]
-    Ti = T[i]
     ki = k_th[i]
     rhoc = rhoc_solid[i]
     if mi == MODE_FLUID:
         rhoc = rho[i] * cp_fluid
-    acc = float(0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if active[j] == 0:
-                continue
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
-            Vj = particle_volume(j, mass, rho, kind, vol_solid)
-            acc += conduction_pair(ki, k_th[j], Ti, T[j], Vj, f, r2, P.eta2)
+    fields = ConductionFields(x=x, kind=kind, active=active, mass=mass, rho=rho, T=T, k_th=k_th)
+    args = ConductionArgs(ki=ki, Ti=T[i], vol_solid=vol_solid)
+    acc = _conduction_sum(grid, P, fields, x[i], P.support, args, float(0.0))
     dTdt[i] = acc * P.visc_scale / rhoc
     if want_dt != 0 and ki > 0.0:
         wp.atomic_min(dt_terms, 3, rhoc * P.h * P.h / ki)
+
+
+@wp.func(inline=True)
+def wall_temperature_pair(P: SphParams, pf: WallTemperatureFields, nd: wp.vec4, s: ShepardSums, j: int,
+                          rij: wp.vec3, r2: float):
+    w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
+    s.sw += w
+    s.sf += pf.T[j] * w
+    s.sdw += w * mirror_height(wp.vec3(nd[0], nd[1], nd[2]), nd[3], rij)
+    return s
+
+
+_wall_temperature_sums = make_neighbour_sum(wall_temperature_pair, active_fluid, neighbour_pair)
 
 
 @wp.kernel
@@ -109,30 +130,12 @@ def heat_wall_temperature(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.ve
     if wet[i] == 0:
         T[i] = T_fixed[i]
         return
-    xi = x[i]
     nd = wall_nd[i]
-    nrm = wp.vec3(nd[0], nd[1], nd[2])
-    sw = float(0.0)
-    stw = float(0.0)
-    sdw = float(0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] != FLUID or active[j] == 0:
-                continue
-            rij, r2, inside = neighbour_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
-            sw += w
-            stw += T[j] * w
-            sdw += w * mirror_height(nrm, nd[3], rij)
+    s = _wall_temperature_sums(grid, P, WallTemperatureFields(x=x, kind=kind, active=active, T=T), x[i], P.support, nd,
+                               ShepardSums())
+    sw = s.sw
     Tw = T_fixed[i]
     if sw > 0.0:
-        T[i] = Tw - mirror_ratio(nd[3], sw, sdw) * (stw / sw - Tw)
+        T[i] = Tw - mirror_ratio(nd[3], sw, s.sdw) * (s.sf / sw - Tw)
     else:
         T[i] = Tw

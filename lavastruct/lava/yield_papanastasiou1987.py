@@ -20,11 +20,13 @@ from __future__ import annotations
 import warp as wp
 
 from ..sph.kernels import FLUID, SphParams, wendland_f
-from ..sph.neighbours import interaction_pair, periodic_image
+from ..sph.neighbours import active_any, make_neighbour_sum, particle_fields
 from .yield_stress_dragoni1989 import dragoni1989_yield_stress
 
 TAU_CONSTANT = wp.constant(0)  # tau_y the kernel argument
 TAU_DRAGONI1989 = wp.constant(1)  # tau_y(T_i), Dragoni (1989)
+
+StrainRateFields = particle_fields("mass", "rho", "v")
 
 
 @wp.func
@@ -41,6 +43,16 @@ def papanastasiou_viscosity(K: float, gd: float, tau_y: float, n: float, m: floa
     return wp.min(visc + plastic, mu_cap)
 
 
+@wp.func(inline=True)
+def velocity_gradient_pair(P: SphParams, pf: StrainRateFields, vi: wp.vec3, L: wp.mat33, j: int, rij: wp.vec3,
+                           r2: float):
+    f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+    return L + (pf.mass[j] / pf.rho[j]) * wp.outer(pf.v[j] - vi, f * rij)
+
+
+_velocity_gradient = make_neighbour_sum(velocity_gradient_pair, active_any)
+
+
 @wp.kernel
 def rheology_strain_rate(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                          rho: wp.array(dtype=float), mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
@@ -51,23 +63,9 @@ def rheology_strain_rate(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     if kind[i] != FLUID or active[i] == 0:
         gd[i] = 0.0
         return
-    xi = x[i]
-    vi = v[i]
-    L = wp.mat33(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if active[j] == 0:
-                continue
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
-            L += (mass[j] / rho[j]) * wp.outer(v[j] - vi, f * rij)
+    fields = StrainRateFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=v)
+    L0 = wp.mat33(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    L = _velocity_gradient(grid, P, fields, x[i], P.support, v[i], L0)
     D = 0.5 * (L + wp.transpose(L))
     gd[i] = wp.sqrt(2.0 * wp.ddot(D, D))
 

@@ -22,7 +22,12 @@ import warp as wp
 from .kernels import (BOUNDARY, DIFFUSION_FOURTAKAS, DIFFUSION_NONE, FLUID, SphParams, mirror_height,
                       mirror_ratio, morris_coefficient, pair_viscosity, sound_speed, tait_density, tait_pressure,
                       wendland_f, wendland_w)
-from .neighbours import interaction_pair, neighbour_pair, pair_within, periodic_image, wrap_periodic
+from .neighbours import (ShepardSums, active_fluid, make_neighbour_sum, neighbour_pair, pair_within, particle_fields,
+                         solid, wrap_periodic)
+
+BoundaryStateFields = particle_fields("rho", "p", "v")
+MarkWetFields = particle_fields()
+FluidRatesFields = particle_fields("mass", "rho", "p", "v", "v_wall", "mu")
 
 BIG = wp.constant(1.0e30)
 
@@ -39,6 +44,22 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
     from body_start take the dummy pressure whatever the wall model). An absent term is absent from
     the compiled kernel (wp.static); one module per specialisation, kernel key "boundary_state"."""
     pressure = bool(dummy_pressure or bodies)
+
+    @wp.func(inline=True)
+    def boundary_state_pair(P: SphParams, pf: BoundaryStateFields, nd: wp.vec4, s: ShepardSums, j: int,
+                            rij: wp.vec3, r2: float):
+        w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
+        s.sw += w
+        if wp.static(pressure):
+            s.sf += pf.p[j] * w
+            s.srw += pf.rho[j] * w * rij
+        if wp.static(noslip != NOSLIP_NONE):
+            s.sv += pf.v[j] * w
+        if wp.static(noslip == NOSLIP_MORRIS):
+            s.sdw += w * mirror_height(wp.vec3(nd[0], nd[1], nd[2]), nd[3], rij)
+        return s
+
+    boundary_sums = make_neighbour_sum(boundary_state_pair, active_fluid, neighbour_pair)
 
     @wp.kernel(module="unique", name="boundary_state")
     def boundary_state(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
@@ -78,46 +99,21 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
                 rho[i] = P.rho0
             v[i] = v_wall[i]
             return
-        xi = x[i]
         nd = wall_nd[i]
-        nrm = wp.vec3(nd[0], nd[1], nd[2])
-        sw = float(0.0)
-        spw = float(0.0)
-        sdw = float(0.0)
-        srw = wp.vec3(0.0, 0.0, 0.0)
-        svw = wp.vec3(0.0, 0.0, 0.0)
-        for k in range(P.n_images):
-            xq, sh, needed = periodic_image(k, xi, P)
-            if not needed:
-                continue
-            q = wp.hash_grid_query(grid, xq, P.support)
-            j = int(0)
-            while wp.hash_grid_query_next(q, j):
-                if kind[j] != FLUID or active[j] == 0:
-                    continue
-                rij, r2, inside = neighbour_pair(xq, x[j], P.support)
-                if not inside:
-                    continue
-                w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
-                sw += w
-                if wp.static(pressure):
-                    spw += p[j] * w
-                    srw += rho[j] * w * rij
-                if wp.static(noslip != NOSLIP_NONE):
-                    svw += v[j] * w
-                if wp.static(noslip == NOSLIP_MORRIS):
-                    sdw += w * mirror_height(nrm, nd[3], rij)
+        fields = BoundaryStateFields(x=x, kind=kind, active=active, rho=rho, p=p, v=v)
+        s = boundary_sums(grid, P, fields, x[i], P.support, nd, ShepardSums())
+        sw = s.sw
         vw = v_wall[i]
         if sw > 0.0:
             if dummy:
-                pw = (spw + wp.dot(P.gravity, srw)) / sw
+                pw = (s.sf + wp.dot(P.gravity, s.srw)) / sw
                 p[i] = pw
                 rho[i] = tait_density(pw, P)
-            vt = svw / sw
+            vt = s.sv / sw
             if wp.static(noslip == NOSLIP_ADAMI):
                 v[i] = 2.0 * vw - vt
             elif wp.static(noslip == NOSLIP_MORRIS):
-                v[i] = vw - mirror_ratio(nd[3], sw, sdw) * (vt - vw)
+                v[i] = vw - mirror_ratio(nd[3], sw, s.sdw) * (vt - vw)
             else:
                 v[i] = vw
         else:
@@ -127,6 +123,17 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
             v[i] = vw
 
     return boundary_state
+
+
+@wp.func(inline=True)
+def mark_wet_pair(P: SphParams, pf: MarkWetFields, wet: wp.array(dtype=wp.int32), acc: int, j: int, rij: wp.vec3,
+                  r2: float):
+    """Pair term of mark_wet: boundary particle j is wet."""
+    wet[j] = 1
+    return acc
+
+
+_mark_wet = make_neighbour_sum(mark_wet_pair, solid, pair_within)
 
 
 @wp.kernel
@@ -141,19 +148,29 @@ def mark_wet(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp
     i = wp.hash_grid_point_id(grid, tid)
     if kind[i] != FLUID or active[i] == 0:
         return
-    xi = x[i]
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, reach)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] == FLUID:
-                continue
-            rij, r2, inside = pair_within(xq, x[j], reach)
-            if inside:
-                wet[j] = 1
+    _mark_wet(grid, P, MarkWetFields(x=x, kind=kind, active=active), x[i], reach, wet, int(0))
+
+
+@wp.struct
+class FluidRatesArgs:
+    """Particle i in fluid_rates' pair term: its kind, velocity, the velocity it shows in the continuity term,
+    density, p_i / rho_i^2 and viscosity."""
+
+    ki: int
+    vi: wp.vec3
+    vci: wp.vec3
+    rhoi: float
+    pterm_i: float
+    mui: float
+
+
+@wp.struct
+class FluidRatesSums:
+    """The pair sums of fluid_rates: acceleration [m/s^2] (gravity added after) and density rate [kg/m^3/s]."""
+
+    acc: wp.vec3
+    dr: float
+    pad: wp.vec2  # unused: keeps the struct above 16 bytes (neighbours.make_neighbour_sum)
 
 
 @functools.cache
@@ -163,6 +180,46 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
     (want_dt: stage 0 only) and the density rate of dynamic boundary particles (dynamic_boundary).
     An absent term is absent from the compiled kernel (wp.static); one module per specialisation,
     kernel key "fluid_rates" (the name lavastruct/effects.py declares)."""
+
+    @wp.func(inline=True)
+    def fluid_rates_accept(pf: FluidRatesFields, a: FluidRatesArgs, j: int):
+        if pf.active[j] == 0:
+            return False
+        if wp.static(bool(dynamic_boundary)):
+            if a.ki != FLUID and pf.kind[j] != FLUID:
+                return False
+        return True
+
+    @wp.func(inline=True)
+    def fluid_rates_pair(P: SphParams, pf: FluidRatesFields, a: FluidRatesArgs, s: FluidRatesSums, j: int, rij: wp.vec3,
+                         r2: float):
+        kj = pf.kind[j]
+        r = wp.sqrt(r2)
+        f = wendland_f(r, P.h, P.alpha_f)
+        grad = f * rij
+        mj = pf.mass[j]
+        rhoj = pf.rho[j]
+        vcj = pf.v[j]
+        if kj != FLUID:
+            vcj = pf.v_wall[j]
+        s.dr += a.rhoi * mj / rhoj * wp.dot(a.vci - vcj, grad)
+        if a.ki == FLUID:
+            if wp.static(diffusion != DIFFUSION_NONE):
+                if kj == FLUID:
+                    d = rhoj - a.rhoi
+                    if wp.static(diffusion == DIFFUSION_FOURTAKAS):
+                        d -= P.rho0 * wp.dot(P.g_hydro, -rij) / (P.c0 * P.c0)
+                    s.dr += 2.0 * P.delta * P.h * P.c0 * d * (-f) * mj / rhoj
+            s.acc -= mj * (a.pterm_i + pf.p[j] / (rhoj * rhoj)) * grad
+            if wp.static(bool(viscosity)):
+                muj = a.mui
+                if kj == FLUID:
+                    muj = pf.mu[j]
+                kij = morris_coefficient(pair_viscosity(a.mui, muj, P), mj, a.rhoi, rhoj, f, r2, P.eta2)
+                s.acc -= kij * (a.vi - pf.v[j])
+        return s
+
+    rates_sums = make_neighbour_sum(fluid_rates_pair, fluid_rates_accept)
 
     @wp.kernel(module="unique", name="fluid_rates")
     def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
@@ -194,7 +251,6 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
             a[i] = wp.vec3(0.0, 0.0, 0.0)
             drho[i] = 0.0
             return
-        xi = x[i]
         vi = v[i]
         vci = vi
         if wp.static(bool(dynamic_boundary)):
@@ -203,49 +259,11 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
         rhoi = rho[i]
         pi = p[i]
         mui = mu[i]
-        pterm_i = pi / (rhoi * rhoi)
-        acc = wp.vec3(0.0, 0.0, 0.0)
-        dr = float(0.0)
-        for k in range(P.n_images):
-            xq, sh, needed = periodic_image(k, xi, P)
-            if not needed:
-                continue
-            q = wp.hash_grid_query(grid, xq, P.support)
-            j = int(0)
-            while wp.hash_grid_query_next(q, j):
-                kj = kind[j]
-                if active[j] == 0:
-                    continue
-                if wp.static(bool(dynamic_boundary)):
-                    if ki != FLUID and kj != FLUID:
-                        continue
-                rij, r2, inside = interaction_pair(xq, x[j], P.support)
-                if not inside:
-                    continue
-                r = wp.sqrt(r2)
-                f = wendland_f(r, P.h, P.alpha_f)
-                grad = f * rij
-                mj = mass[j]
-                rhoj = rho[j]
-                vcj = v[j]
-                if kj != FLUID:
-                    vcj = v_wall[j]
-                dr += rhoi * mj / rhoj * wp.dot(vci - vcj, grad)
-                if ki == FLUID:
-                    if wp.static(diffusion != DIFFUSION_NONE):
-                        if kj == FLUID:
-                            d = rhoj - rhoi
-                            if wp.static(diffusion == DIFFUSION_FOURTAKAS):
-                                d -= P.rho0 * wp.dot(P.g_hydro, -rij) / (P.c0 * P.c0)
-                            dr += 2.0 * P.delta * P.h * P.c0 * d * (-f) * mj / rhoj
-                    acc -= mj * (pterm_i + p[j] / (rhoj * rhoj)) * grad
-                    if wp.static(bool(viscosity)):
-                        muj = mui
-                        if kj == FLUID:
-                            muj = mu[j]
-                        kij = morris_coefficient(pair_viscosity(mui, muj, P), mj, rhoi, rhoj, f, r2, P.eta2)
-                        acc -= kij * (vi - v[j])
-        drho[i] = dr
+        fields = FluidRatesFields(x=x, kind=kind, active=active, mass=mass, rho=rho, p=p, v=v, v_wall=v_wall, mu=mu)
+        args = FluidRatesArgs(ki=ki, vi=vi, vci=vci, rhoi=rhoi, pterm_i=pi / (rhoi * rhoi), mui=mui)
+        s = rates_sums(grid, P, fields, x[i], P.support, args, FluidRatesSums())
+        drho[i] = s.dr
+        acc = s.acc
         if ki == FLUID:
             acc += P.gravity
             a[i] = acc

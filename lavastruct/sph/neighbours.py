@@ -1,19 +1,13 @@
 """Neighbour iteration of every SPH pair kernel, written once: periodic images, the pair geometry
 and its support test, and the periodic wrap / minimum image of positions.
 
-Every pair kernel loops as
-
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            (kind / active filter of the kernel)
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)   # or neighbour_pair
-            if not inside:
-                continue
+Every pair kernel sums over its neighbours with the loop ``make_neighbour_sum`` makes from the
+kernel's pair term: over the periodic images of the point (``periodic_image``), the hash-grid
+neighbours j of each image that the kernel's filter takes (``active_fluid``, ``active_any``,
+``active_solid``, ``solid`` or its own) and that pass the pair test (``interaction_pair`` or
+``neighbour_pair``), acc = term(P, pf, a, acc, j, r_ij, r_ij^2). A kernel writes its pair term, the
+particle arrays it reads (``pf``, a struct of ``particle_fields``), what else it reads (``a``), and its
+per-particle prologue and epilogue.
 
 Periodic axes are handled by images, not by a minimum-image distance: the hash grid is not
 periodic, so each periodic image x_i + s_k of the query point that lies within one support of
@@ -39,9 +33,12 @@ rounds r^2 just below (2h)^2 to exactly 2h, where W = 0 to float32 precision).
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import warp as wp
 
-from .kernels import SphParams
+from .kernels import FLUID, SphParams
 
 
 @wp.func
@@ -125,3 +122,107 @@ def minimum_image(d: wp.vec3, P: SphParams):
             length = P.hi[a] - P.lo[a]
             y[a] = y[a] - length * wp.round(y[a] / length)
     return y
+
+
+# The particle arrays (N,) of a neighbour sum: x [m] (the pair test), kind and active (the filters), and
+# those a pair term reads of its neighbours j: mass [kg], rho [kg/m^3], p [Pa], v [m/s] (whichever velocity
+# the term uses: the stage's, a Krylov vector, the fluid's new velocity), v_wall [m/s], mu [Pa s], T [K],
+# k_th [W/(m K)].
+PARTICLE_FIELDS = {"x": wp.array(dtype=wp.vec3), "kind": wp.array(dtype=wp.int32), "active": wp.array(dtype=wp.int32),
+                   "mass": wp.array(dtype=float), "rho": wp.array(dtype=float), "p": wp.array(dtype=float),
+                   "v": wp.array(dtype=wp.vec3), "v_wall": wp.array(dtype=wp.vec3), "mu": wp.array(dtype=float),
+                   "T": wp.array(dtype=float), "k_th": wp.array(dtype=float)}
+
+
+@functools.cache
+def particle_fields(*names: str):
+    """The @wp.struct of the particle arrays a neighbour sum reads: x, kind and active (read by the loop
+    and the filters) and the ``names`` of PARTICLE_FIELDS its pair term reads, in that order (a kernel
+    builds it with keywords, ``F(x=x, kind=kind, active=active, rho=rho)``). One struct per set of names."""
+    fields = {k: PARTICLE_FIELDS[k] for k in ("x", "kind", "active", *names)}
+    name = "_".join(("ParticleFields", *names))
+    return wp.struct(type(name, (), {"__annotations__": fields, "__module__": __name__, "__qualname__": name,
+                                     "__doc__": f"Particle arrays {', '.join(fields)} (neighbours.particle_fields)."}))
+
+
+@wp.struct
+class ShepardSums:
+    """Shepard sums over the fluid neighbours f of a point (a wall particle: boundary_state, wall_mirror_assemble,
+    heat_wall_temperature; a probe), each kernel summing what it needs: sw = sum w_f, sf = sum a_f w_f of a
+    scalar field (p_f, T_f), sv = sum v_f w_f, sdw = sum w_f d_f (d_f: kernels.mirror_height), srw =
+    sum rho_f r_if w_f, n = the count; w_f = W_if (V_f W_if for the probes)."""
+
+    sw: float
+    sf: float
+    sv: wp.vec3
+    sdw: float
+    srw: wp.vec3
+    n: int
+
+
+@wp.func(inline=True)
+def active_fluid(pf: Any, a: Any, j: int):
+    """Filter of a sum over the active fluid particles j."""
+    return pf.kind[j] == FLUID and pf.active[j] != 0
+
+
+@wp.func(inline=True)
+def active_any(pf: Any, a: Any, j: int):
+    """Filter of a sum over every active particle j, fluid and boundary."""
+    return pf.active[j] != 0
+
+
+@wp.func(inline=True)
+def active_solid(pf: Any, a: Any, j: int):
+    """Filter of a sum over the active boundary (solid) particles j."""
+    return pf.active[j] != 0 and pf.kind[j] != FLUID
+
+
+@wp.func(inline=True)
+def solid(pf: Any, a: Any, j: int):
+    """Filter of a sum over the boundary (solid) particles j, active or not."""
+    return pf.kind[j] != FLUID
+
+
+@functools.cache
+def make_neighbour_sum(term, accept, pair=interaction_pair):
+    """The neighbour loop of a pair kernel (module docstring), a @wp.func
+
+        acc = neighbour_sum(grid, P, pf, xi, radius, a, acc)
+
+    over the periodic images x_i + s_k of point xi and, for each, the hash-grid neighbours j within
+    ``radius`` (P.support, or a kernel's own radius) that ``accept(pf, a, j)`` takes and whose pair test
+    ``pair(x_i + s_k, pf.x[j], radius)`` holds (``interaction_pair``: 0 < r < radius; ``neighbour_pair``:
+    r < radius, r = 0 included; ``pair_within``: r < radius); each such pair folds
+    acc = term(P, pf, a, acc, j, r_ij, r_ij^2), r_ij = x_i + s_k - x_j, in the hash grid's order, so the
+    float32 sums are those of the loop written out in the kernel. pf: the particle arrays
+    (a struct of ``particle_fields``); a: what else the kernel's filter and term read (a @wp.struct of arrays and
+    per-particle values, or a single value); acc: the accumulator (scalar, vector, matrix or @wp.struct),
+    returned. ``term`` and ``accept`` are @wp.funcs; a term that only writes (mark_wet) returns acc as is.
+
+    The loop, the filters and the pair terms are inlined (``wp.func(inline=True)``): a struct argument
+    of a call the compiler keeps is copied at every call (see ``neighbour_pair``). A @wp.struct accumulator
+    is kept above 16 bytes (a ``pad`` field where needed): the x86-64 calling convention passes a struct of
+    16 bytes or less in registers, 8 bytes at a time, and through those pieces the compiler kept the
+    loop-carried sums in memory even with the calls inlined (measured on the CPU: +3% on fluid_rates,
+    +2.5% on heat_wall_temperature, +6% on heat_surface_cooling, none with the pad). One function per
+    (term, accept, pair)."""
+
+    @wp.func(inline=True)
+    def neighbour_sum(grid: wp.uint64, P: SphParams, pf: Any, xi: wp.vec3, radius: float, a: Any, acc: Any):
+        for k in range(P.n_images):
+            xq, sh, needed = periodic_image(k, xi, P)
+            if not needed:
+                continue
+            q = wp.hash_grid_query(grid, xq, radius)
+            j = int(0)
+            while wp.hash_grid_query_next(q, j):
+                if not accept(pf, a, j):
+                    continue
+                rij, r2, inside = pair(xq, pf.x[j], radius)
+                if not inside:
+                    continue
+                acc = term(P, pf, a, acc, j, rij, r2)
+        return acc
+
+    return neighbour_sum

@@ -44,8 +44,8 @@ import numpy as np
 import warp as wp
 
 from ..solve.integrators import Extension
-from .kernels import FLUID, SphParams, wendland_w
-from .neighbours import neighbour_pair, periodic_image, wrap_periodic
+from .kernels import SphParams, wendland_w
+from .neighbours import ShepardSums, active_fluid, make_neighbour_sum, neighbour_pair, particle_fields, wrap_periodic
 
 log = logging.getLogger("lavastruct")
 
@@ -59,6 +59,19 @@ DRY_COVERAGE = wp.constant(0.1)     # below it a point probe reads 0 (dry)
 SURFACE_COVERAGE = wp.constant(0.5)  # free surface of a height gauge (MeasureTool's kernel-sum threshold)
 
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
+ShepardFields = particle_fields("mass", "rho", "p", "v")
+
+
+@wp.func(inline=True)
+def shepard_pair(P: SphParams, pf: ShepardFields, a: int, s: ShepardSums, j: int, rij: wp.vec3, r2: float):
+    vw = pf.mass[j] / pf.rho[j] * wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
+    s.sw += vw
+    s.sf += pf.p[j] * vw
+    s.sv += pf.v[j] * vw
+    return s
+
+
+_shepard_sums = make_neighbour_sum(shepard_pair, active_fluid, neighbour_pair)
 
 
 @wp.func
@@ -68,26 +81,9 @@ def shepard_sums(grid: wp.uint64, P: SphParams, xp: wp.vec3, x: wp.array(dtype=w
     """(sum V_j W, sum p_j V_j W, sum v_j V_j W) over the active fluid particles within 2h of xp, periodic
     images included (V_j = m_j / rho_j [m^3], W [1/m^3]): the numerators and the denominator of the
     Shepard interpolant (module docstring)."""
-    sw = float(0.0)
-    sp = float(0.0)
-    sv = wp.vec3(0.0, 0.0, 0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xp, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] != FLUID or active[j] == 0:
-                continue
-            rij, r2, inside = neighbour_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            vw = mass[j] / rho[j] * wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
-            sw += vw
-            sp += p[j] * vw
-            sv += v[j] * vw
-    return vec5(sw, sp, sv[0], sv[1], sv[2])
+    fields = ShepardFields(x=x, kind=kind, active=active, mass=mass, rho=rho, p=p, v=v)
+    s = _shepard_sums(grid, P, fields, xp, P.support, 0, ShepardSums())
+    return vec5(s.sw, s.sf, s.sv[0], s.sv[1], s.sv[2])
 
 
 @wp.kernel

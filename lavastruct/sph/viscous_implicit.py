@@ -24,7 +24,7 @@ import warp as wp
 
 from .kernels import FLUID, SphParams, mirror_height, mirror_ratio, morris_coefficient, pair_viscosity, wendland_f, \
     wendland_w
-from .neighbours import interaction_pair, neighbour_pair, periodic_image
+from .neighbours import ShepardSums, active_any, active_fluid, make_neighbour_sum, neighbour_pair, particle_fields
 
 N_SLOTS = 64
 Q_PAP = wp.constant(0)
@@ -35,10 +35,80 @@ Q_YY = wp.constant(4)
 Q_RHR = wp.constant(5)
 N_Q = 6
 
+ViscousFields = particle_fields("mass", "rho", "v", "mu")
+WallMirrorFields = particle_fields()
+
 
 @wp.func
 def is_unknown(i: int, kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32)):
     return kind[i] == FLUID and active[i] != 0
+
+
+@wp.func(inline=True)
+def row_append(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float), overflow: wp.array(dtype=wp.int32),
+               row: int, width: int, n: int, j: int, c: float):
+    """Entry n of an ELL row of ``width`` slots = (j, c), or one more overflow when the row is full; n + 1."""
+    if n < width:
+        cols[row * width + n] = j
+        vals[row * width + n] = c
+    else:
+        wp.atomic_add(overflow, 0, 1)
+    return n + 1
+
+
+@wp.struct
+class AssembleArgs:
+    """What assemble_viscous' pair term writes and reads besides the particle fields: the ELL rows (fluid
+    neighbours) and the wall rows of row i (store, k_max, k_wall: see the kernel), and theta dt, rho_i, mu_i."""
+
+    cols: wp.array(dtype=wp.int32)
+    vals: wp.array(dtype=float)
+    wcols: wp.array(dtype=wp.int32)
+    wvals: wp.array(dtype=float)
+    overflow: wp.array(dtype=wp.int32)
+    i: int
+    store: int
+    k_max: int
+    k_wall: int
+    tdt: float
+    rhoi: float
+    mui: float
+
+
+@wp.struct
+class AssembleSums:
+    """Row i of assemble_viscous: its fluid and wall entries counted (n, nw), sum_j c_ij (diag),
+    sum_wall c_ij (wd) and sum_wall c_ij u_j (wr)."""
+
+    n: int
+    nw: int
+    diag: float
+    wd: float
+    wr: wp.vec3
+
+
+@wp.func(inline=True)
+def assemble_pair(P: SphParams, pf: ViscousFields, a: AssembleArgs, s: AssembleSums, j: int, rij: wp.vec3, r2: float):
+    f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+    muj = a.mui
+    if pf.kind[j] == FLUID:
+        muj = pf.mu[j]
+    c = a.tdt * morris_coefficient(pair_viscosity(a.mui, muj, P), pf.mass[j], a.rhoi, pf.rho[j], f, r2, P.eta2)
+    s.diag += c
+    if pf.kind[j] == FLUID:
+        if a.store != 0:
+            s.n = row_append(a.cols, a.vals, a.overflow, a.i, a.k_max, s.n, j, c)
+        else:
+            s.n += 1
+    else:
+        s.wd += c
+        s.wr += c * pf.v[j]
+        if a.k_wall > 0:
+            s.nw = row_append(a.wcols, a.wvals, a.overflow, a.i, a.k_wall, s.nw, j, c)
+    return s
+
+
+_assemble_sums = make_neighbour_sum(assemble_pair, active_any)
 
 
 @wp.kernel
@@ -64,57 +134,16 @@ def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), 
         wall_rhs[i] = wp.vec3(0.0, 0.0, 0.0)
         dinv[i] = 0.0
         return
-    tdt = theta * dt[0]
-    xi = x[i]
-    rhoi = rho[i]
-    mui = mu[i]
-    n = int(0)
-    nw = int(0)
-    diag = float(0.0)
-    wd = float(0.0)
-    wr = wp.vec3(0.0, 0.0, 0.0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if active[j] == 0:
-                continue
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
-            muj = mui
-            if kind[j] == FLUID:
-                muj = mu[j]
-            c = tdt * morris_coefficient(pair_viscosity(mui, muj, P), mass[j], rhoi, rho[j], f, r2, P.eta2)
-            diag += c
-            if kind[j] == FLUID:
-                if store != 0:
-                    if n < k_max:
-                        cols[i * k_max + n] = j
-                        vals[i * k_max + n] = c
-                    else:
-                        wp.atomic_add(overflow, 0, 1)
-                n += 1
-            else:
-                wd += c
-                wr += c * v[j]
-                if k_wall > 0:
-                    if nw < k_wall:
-                        wcols[i * k_wall + nw] = j
-                        wvals[i * k_wall + nw] = c
-                    else:
-                        wp.atomic_add(overflow, 0, 1)
-                    nw += 1
-    count[i] = wp.min(n, k_max)
+    fields = ViscousFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=v, mu=mu)
+    args = AssembleArgs(cols=cols, vals=vals, wcols=wcols, wvals=wvals, overflow=overflow, i=i, store=store,
+                        k_max=k_max, k_wall=k_wall, tdt=theta * dt[0], rhoi=rho[i], mui=mu[i])
+    s = _assemble_sums(grid, P, fields, x[i], P.support, args, AssembleSums())
+    count[i] = wp.min(s.n, k_max)
     if k_wall > 0:
-        wcount[i] = wp.min(nw, k_wall)
-    wall_diag[i] = wd
-    wall_rhs[i] = wr
-    dinv[i] = 1.0 / (mass[i] * (1.0 + diag))
+        wcount[i] = wp.min(s.nw, k_wall)
+    wall_diag[i] = s.wd
+    wall_rhs[i] = s.wr
+    dinv[i] = 1.0 / (mass[i] * (1.0 + s.diag))
 
 
 @wp.func
@@ -130,6 +159,33 @@ def accumulate_apply(acc: wp.array2d(dtype=wp.vec3d), i: int, w: wp.vec3, y: wp.
     """acc[Q_PAP] += w . y and acc[Q_YY] += y . y, per component."""
     wp.atomic_add(acc, Q_PAP, i % 64, cw(w, y))
     wp.atomic_add(acc, Q_YY, i % 64, cw(y, y))
+
+
+@wp.struct
+class WallMirrorArgs:
+    """What wall_mirror_assemble's pair term reads and writes besides the particle fields: the row of wall
+    particle b (the weights W_bf of its fluid neighbours, normalised after the loop; k_b slots), and b's
+    normal and depth (wall_nd[b])."""
+
+    bcols: wp.array(dtype=wp.int32)
+    bvals: wp.array(dtype=float)
+    overflow: wp.array(dtype=wp.int32)
+    b: int
+    k_b: int
+    nd: wp.vec4
+
+
+@wp.func(inline=True)
+def wall_mirror_pair(P: SphParams, pf: WallMirrorFields, a: WallMirrorArgs, s: ShepardSums, j: int, rbj: wp.vec3,
+                     r2: float):
+    w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
+    s.sw += w
+    s.sdw += w * mirror_height(wp.vec3(a.nd[0], a.nd[1], a.nd[2]), a.nd[3], rbj)
+    s.n = row_append(a.bcols, a.bvals, a.overflow, a.b, a.k_b, s.n, j, w)
+    return s
+
+
+_wall_mirror_sums = make_neighbour_sum(wall_mirror_pair, active_fluid, neighbour_pair)
 
 
 @wp.kernel
@@ -154,38 +210,16 @@ def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
         bcount[b] = 0
         known[b] = v_wall[b]
         return
-    xb = x[b]
     nd = wall_nd[b]
-    nrm = wp.vec3(nd[0], nd[1], nd[2])
-    sw = float(0.0)
-    sdw = float(0.0)
-    n = int(0)
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xb, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] != FLUID or active[j] == 0:
-                continue
-            rbj, r2, inside = neighbour_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
-            sw += w
-            sdw += w * mirror_height(nrm, nd[3], rbj)
-            if n < k_b:
-                bcols[b * k_b + n] = j
-                bvals[b * k_b + n] = w
-            else:
-                wp.atomic_add(overflow, 0, 1)
-            n += 1
-    n = wp.min(n, k_b)
+    args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, b=b, k_b=k_b, nd=nd)
+    s = _wall_mirror_sums(grid, P, WallMirrorFields(x=x, kind=kind, active=active), x[b], P.support, args,
+                          ShepardSums())
+    sw = s.sw
+    n = wp.min(s.n, k_b)
     bcount[b] = n
     ratio = float(1.0)
     if noslip == 2:
-        ratio = mirror_ratio(nd[3], sw, sdw)
+        ratio = mirror_ratio(nd[3], sw, s.sdw)
     if sw > 0.0:
         for e in range(n):
             bvals[b * k_b + e] = bvals[b * k_b + e] * ratio / sw
@@ -235,6 +269,27 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
     accumulate_apply(acc, i, w[i], yi)
 
 
+@wp.struct
+class MatrixFreeArgs:
+    """Particle i in apply_matrix_free's pair term (fields v = u): theta dt, rho_i, mu_i, u_i."""
+
+    tdt: float
+    rhoi: float
+    mui: float
+    ui: wp.vec3
+
+
+@wp.func(inline=True)
+def matrix_free_pair(P: SphParams, pf: ViscousFields, a: MatrixFreeArgs, s: wp.vec3, j: int, rij: wp.vec3,
+                     r2: float):
+    f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
+    c = a.tdt * morris_coefficient(pair_viscosity(a.mui, pf.mu[j], P), pf.mass[j], a.rhoi, pf.rho[j], f, r2, P.eta2)
+    return s + c * (a.ui - pf.v[j])
+
+
+_matrix_free_sum = make_neighbour_sum(matrix_free_pair, active_fluid)
+
+
 @wp.kernel
 def apply_matrix_free(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                       mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
@@ -247,27 +302,10 @@ def apply_matrix_free(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3),
     if not is_unknown(i, kind, active):
         y[i] = wp.vec3(0.0, 0.0, 0.0)
         return
-    tdt = theta * dt[0]
-    xi = x[i]
-    rhoi = rho[i]
-    mui = mu[i]
     ui = u[i]
-    s = ui * (1.0 + wall_diag[i])
-    for k in range(P.n_images):
-        xq, sh, needed = periodic_image(k, xi, P)
-        if not needed:
-            continue
-        q = wp.hash_grid_query(grid, xq, P.support)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if kind[j] != FLUID or active[j] == 0:
-                continue
-            rij, r2, inside = interaction_pair(xq, x[j], P.support)
-            if not inside:
-                continue
-            f = wendland_f(wp.sqrt(r2), P.h, P.alpha_f)
-            c = tdt * morris_coefficient(pair_viscosity(mui, mu[j], P), mass[j], rhoi, rho[j], f, r2, P.eta2)
-            s += c * (ui - u[j])
+    fields = ViscousFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=u, mu=mu)
+    args = MatrixFreeArgs(tdt=theta * dt[0], rhoi=rho[i], mui=mu[i], ui=ui)
+    s = _matrix_free_sum(grid, P, fields, x[i], P.support, args, ui * (1.0 + wall_diag[i]))
     yi = mass[i] * s
     y[i] = yi
     accumulate_apply(acc, i, w[i], yi)
