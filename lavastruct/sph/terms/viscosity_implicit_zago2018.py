@@ -9,7 +9,9 @@ CG, or BiCGSTAB when the mirrored wall velocities are functions of the unknowns 
 Implemented by lavastruct/solve/linear.py:ViscousSolver over the kernels of
 lavastruct/sph/viscous_implicit.py: assemble_viscous (rows, wall terms, Jacobi preconditioner),
 apply_assembled or apply_matrix_free (the product), cg_* / bicg_* (the iterations), cg_record, and
-wall_mirror_assemble / wall_mirror_apply for implicit walls.
+wall_mirror_assemble / wall_mirror_apply for implicit walls; the initial guesses extrapolated in time
+(solver.linear.extrapolate) by lavastruct/solve/initial_guess.py: guess_extrapolate_time (predictor),
+guess_extrapolate_half (corrector).
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from ...effects import Effect, FieldSpec, implicit_walls
 def _implicit_kernels(scene) -> tuple[str, ...]:
     lin = scene.solver.linear
     out = ("assemble_viscous", "apply_assembled" if lin.operator == "assembled" else "apply_matrix_free")
+    if lin.warm_start and lin.extrapolate:
+        out += ("guess_extrapolate_time", "guess_extrapolate_half")
     if implicit_walls(scene):
         return out + ("wall_mirror_assemble", "wall_mirror_apply", "bicg_*", "cg_record")
     return out + ("cg_*",)
