@@ -15,7 +15,7 @@ stays bit-identical).
 The guess changes only where the solve starts: every solve still converges to the same tolerance.
 Measured on the CPU (Krylov iterations per step, 40 steps after 5, ``benchmarks/run.py SCENE --variant
 warm=semi_implicit --set solver.linear.extrapolate=false --variant extrapolated=semi_implicit``):
-crucible_incline at the cap, dp 0.02, 37.6 -> 25.5; lava_column 88.1 -> 66.1; dam_break_viscous at dp
+crucible_incline at the cap, dp 0.02, 37.6 -> 25.5; lava_column 88.1 -> 65.7; dam_break_viscous at dp
 0.02, 12.3 -> 9.35.
 """
 

@@ -323,6 +323,29 @@ def carry_density(i: int, rho: wp.array(dtype=float), p: wp.array(dtype=float), 
     p_out[i] = p[i]
 
 
+@wp.func
+def store_state_out(i: int, moving: bool, xn: wp.vec3, vn: wp.vec3, h: float, P: SphParams,
+                    x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+                    p: wp.array(dtype=float), active: wp.array(dtype=wp.int32), drho: wp.array(dtype=float),
+                    kind: wp.array(dtype=wp.int32), dynamic_boundary: int, x_out: wp.array(dtype=wp.vec3),
+                    v_out: wp.array(dtype=wp.vec3), rho_out: wp.array(dtype=float), p_out: wp.array(dtype=float),
+                    active_out: wp.array(dtype=wp.int32)):
+    """Row i of state_out, every array: (xn, vn) for a moving particle (active fluid), else x, v copied; the
+    active flag copied; rho + drho h and its pressure where the density is advanced (fluid, dynamic
+    boundaries), else rho, p copied."""
+    if moving:
+        x_out[i] = xn
+        v_out[i] = vn
+    else:
+        x_out[i] = x[i]
+        v_out[i] = v[i]
+    active_out[i] = active[i]
+    if kind[i] == FLUID or dynamic_boundary != 0:
+        advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
+    else:
+        carry_density(i, rho, p, rho_out, p_out)
+
+
 @wp.kernel
 def corrector_explicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3),
                        v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float), p: wp.array(dtype=float),
@@ -334,17 +357,10 @@ def corrector_explicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtyp
     drho* dt; every element of the out arrays is written (particles the step does not move are copied)."""
     i = wp.tid()
     h = dt[0]
-    if kind[i] == FLUID and active[i] != 0:
-        x_out[i] = x[i] + (v[i] + a[i] * (0.5 * h)) * h
-        v_out[i] = v[i] + a[i] * h
-    else:
-        x_out[i] = x[i]
-        v_out[i] = v[i]
-    active_out[i] = active[i]
-    if kind[i] == FLUID or dynamic_boundary != 0:
-        advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
-    else:
-        carry_density(i, rho, p, rho_out, p_out)
+    vi = v[i]
+    ai = a[i]
+    store_state_out(i, kind[i] == FLUID and active[i] != 0, x[i] + (vi + ai * (0.5 * h)) * h, vi + ai * h, h, P,
+                    x, v, rho, p, active, drho, kind, dynamic_boundary, x_out, v_out, rho_out, p_out, active_out)
 
 
 @wp.kernel
@@ -359,17 +375,9 @@ def corrector_semi_implicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array
     u = u^(n+1), rho = rho + drho* dt; every element of the out arrays is written."""
     i = wp.tid()
     h = dt[0]
-    if kind[i] == FLUID and active[i] != 0:
-        x_out[i] = x[i] + (v[i] + v_new[i]) * (0.5 * h)
-        v_out[i] = v_new[i]
-    else:
-        x_out[i] = x[i]
-        v_out[i] = v[i]
-    active_out[i] = active[i]
-    if kind[i] == FLUID or dynamic_boundary != 0:
-        advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
-    else:
-        carry_density(i, rho, p, rho_out, p_out)
+    vn = v_new[i]
+    store_state_out(i, kind[i] == FLUID and active[i] != 0, x[i] + (v[i] + vn) * (0.5 * h), vn, h, P,
+                    x, v, rho, p, active, drho, kind, dynamic_boundary, x_out, v_out, rho_out, p_out, active_out)
 
 
 @wp.kernel
