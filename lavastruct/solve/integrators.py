@@ -225,6 +225,9 @@ class SemiImplicitSolver(_Base):
         #: u^(n-1) [m/s] vec3 (N,) and t^(n-1) [s] float64 (1,): the state_in velocity and time of this solver's
         #: previous step, for the extrapolated guess (solve/initial_guess.py); kept here, so that state_out stays
         #: an output only. Equal to the state at t = 0 before the first step (the guess is then u^n).
+        if self.extrapolate and state is None:
+            raise ValueError("SemiImplicitSolver: the extrapolated guess (solver.linear.extrapolate) needs the "
+                             "State at t = 0 (make_solver passes it)")
         self.v_prev = wp.clone(state.v) if self.extrapolate else None
         self.t_prev = wp.clone(state.t) if self.extrapolate else None
 
