@@ -78,6 +78,8 @@ def cmd_validate(args) -> int:
           f"~{mem['host'] / 2**20:.1f} MiB ({mem['lattice_points']} lattice points)")
     print("effects     " + ", ".join(plan.names))
     print("fields      " + ", ".join(f"{f.name} [{f.unit}]" for f in plan.fields))
+    print("state       " + ", ".join(f.name for f in plan.fields if f.advanced)
+          + "  (per State; a run double-buffers two, the rest is allocated once)")
     print("kernels     " + ", ".join(plan.kernels))
     return 0
 
