@@ -106,13 +106,6 @@ class State:
         return State(**{k: wp.clone(getattr(self, k)) for k in self.ARRAYS},
                      extra={k: wp.clone(a) for k, a in self.extra.items()})
 
-    def assign(self, other: "State"):
-        """Copy every array of ``other`` into this State (device copies, no allocation)."""
-        for k in self.ARRAYS:
-            wp.copy(getattr(self, k), getattr(other, k))
-        for k, a in self.extra.items():
-            wp.copy(a, other.extra[k])
-
 
 @dataclass
 class Workspace:
