@@ -238,6 +238,15 @@ def _read_all(path: Path) -> dict:
     return out
 
 
+def _assert_same_run(ref: Path, cut: Path) -> dict:
+    """Every dataset of cut/result.h5 equals ref/result.h5's bit for bit (NaN = NaN); returns ref's datasets."""
+    a, b = _read_all(ref / "result.h5"), _read_all(cut / "result.h5")
+    assert sorted(a) == sorted(b)
+    differ = [k for k in a if not (a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True))]
+    assert not differ, differ
+    return a
+
+
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
 def test_signal_checkpoints_and_marks_interrupted(tmp_path, sig, code):
     out = tmp_path / "run"
@@ -277,10 +286,7 @@ def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
     r = run_proc("run", scene, "--out", cut, "--no-progress", "--resume")
     assert r.returncode == 0, r.stderr
     assert "resuming from" in r.stderr
-    a, b = _read_all(ref / "result.h5"), _read_all(cut / "result.h5")
-    assert sorted(a) == sorted(b)
-    differ = [k for k in a if not (a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True))]
-    assert not differ, differ
+    a = _assert_same_run(ref, cut)
     assert any(k.startswith("bodies/block/") for k in a) and any(k.startswith("probes/p0/") for k in a)
     print(f"\nresume: {len(a)} datasets (frames, diagnostics, /bodies, /probes) bit-equal to the uninterrupted run")
     with h5py.File(cut / "result.h5", "r") as f:
@@ -305,10 +311,7 @@ def test_resume_of_a_semi_implicit_lava_run_equals_the_uninterrupted_run(tmp_pat
     assert r.returncode == 0, r.stderr
     r = run_proc("run", crucible, "--out", cut, "--no-progress", "--resume", *ov, "--set", "solver.t_end=0.006")
     assert r.returncode == 0, r.stderr
-    a, b = _read_all(ref / "result.h5"), _read_all(cut / "result.h5")
-    assert sorted(a) == sorted(b)
-    differ = [k for k in a if not (a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True))]
-    assert not differ, differ
+    a = _assert_same_run(ref, cut)
     assert any(k.endswith("/T") for k in a) and "diagnostics/cg_iterations" in a
 
 
@@ -323,10 +326,7 @@ def test_resume_of_a_wall_with_resting_tiles_equals_the_uninterrupted_run(tmp_pa
                        (cut, ["--resume", "--set", "solver.t_end=0.02"])):
         r = run_proc("run", wall, "--out", out, "--no-progress", *ov, *extra)
         assert r.returncode == 0, r.stderr
-    a, b = _read_all(ref / "result.h5"), _read_all(cut / "result.h5")
-    assert sorted(a) == sorted(b)
-    differ = [k for k in a if not (a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True))]
-    assert not differ, differ
+    a = _assert_same_run(ref, cut)
     assert sum(k.startswith("bodies/tile_") and k.endswith("/velocity") for k in a) == 6  # the 3 x 2 wall
 
 

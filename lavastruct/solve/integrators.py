@@ -156,12 +156,15 @@ class _Base:
                   inputs=[m.params, so.x, so.v, so.rho, m.kind, so.active, m.v_limit], outputs=[w.health, w.vmax])
         self.state_in = self.state_out = None
 
-    def evaluate_rates(self, state, viscosity: int = 1):
+    def evaluate_rates(self, state, viscosity: int = 1, limits: bool = False):
         """The rates at instant n of ``state`` into the Workspace (a, drho, dt_terms, the effects' rates and
-        viscosity), with (1) or without (0) the explicit viscous term; advances nothing. For diagnostics and
-        tests, not inside a step."""
+        viscosity), with (1) or without (0) the explicit viscous term, and with ``limits`` the dt limits
+        (compute_dt: work.dt_log; it writes state's t and step, which the caller restores). For diagnostics,
+        ``estimate_dt`` and tests, not inside a step."""
         self._start(state, state, None)
         self._rates(0, viscosity)
+        if limits:
+            self._choose_dt(viscosity)
         self.state_in = self.state_out = None
 
     def estimate_dt(self, state) -> tuple[float, float]:
@@ -171,10 +174,7 @@ class _Base:
         the device back: for ``lavastruct validate``, not inside a step. Advances nothing (the state's
         t and step counter are written back unchanged)."""
         t, step = state.t.numpy().copy(), state.step.numpy().copy()
-        self._start(state, state, None)
-        self._rates(0, 1)
-        self._choose_dt(1)
-        self.state_in = self.state_out = None
+        self.evaluate_rates(state, 1, limits=True)
         state.t.assign(t)
         state.step.assign(step)
         return self.predicted_dt(viscous=True), self.predicted_dt(viscous=False)

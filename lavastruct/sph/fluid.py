@@ -316,14 +316,6 @@ def predictor(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3
 
 
 @wp.func
-def carry_density(i: int, rho: wp.array(dtype=float), p: wp.array(dtype=float), rho_out: wp.array(dtype=float),
-                  p_out: wp.array(dtype=float)):
-    """rho_out = rho, p_out = p (a particle whose density the step does not advance)."""
-    rho_out[i] = rho[i]
-    p_out[i] = p[i]
-
-
-@wp.func
 def store_state_out(i: int, moving: bool, xn: wp.vec3, vn: wp.vec3, h: float, P: SphParams,
                     x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                     p: wp.array(dtype=float), active: wp.array(dtype=wp.int32), drho: wp.array(dtype=float),
@@ -343,7 +335,8 @@ def store_state_out(i: int, moving: bool, xn: wp.vec3, vn: wp.vec3, h: float, P:
     if kind[i] == FLUID or dynamic_boundary != 0:
         advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
     else:
-        carry_density(i, rho, p, rho_out, p_out)
+        rho_out[i] = rho[i]
+        p_out[i] = p[i]
 
 
 @wp.kernel
