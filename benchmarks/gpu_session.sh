@@ -53,16 +53,20 @@ if [ "$part" = profile ] || [ "$part" = issue12 ] || [ "$part" = all ]; then
 fi
 if [ "$part" = issue15 ] || [ "$part" = issue15+coupled ]; then
   # issue 15: ms/step before (the baseline tree) and after (this tree), same machine, same call, ratios in the JSON
-  base=${BASE_TREE:-.base}
+  # With $MID_TREE (default .mid if present: the commit that resolved the change), "after" is that tree and
+  # "now" this one (later work on top), all in the same call.
+  base=${BASE_TREE:-.base}; mid=${MID_TREE:-.mid}; after=(); now=""
+  if [ -d "$mid" ]; then after=(--tree "$mid"); now="--variant now_si=semi_implicit"; fi
   timeout ${I15_CAP_TIMEOUT:-320} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
     --set fluid.0.temperature=1100 --steps ${I15_CAP_STEPS:-60} --warmup 3 --timeout 120 \
-    --variant before_si=semi_implicit --tree "$base" --variant after_si=semi_implicit \
-    --variant after_si_warm=semi_implicit --set solver.linear.extrapolate=false \
-    --variant before_ex=explicit --tree "$base" --variant after_ex=explicit \
-    --out "$OUT/run_crucible_cap_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -8
+    --variant before_si=semi_implicit --tree "$base" --variant after_si=semi_implicit "${after[@]}" $now \
+    --variant now_si_warm=semi_implicit --set solver.linear.extrapolate=false \
+    --variant before_ex=explicit --tree "$base" --variant after_ex=explicit "${after[@]}" \
+    --out "$OUT/run_crucible_cap_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -9
   timeout ${I15_WALL_TIMEOUT:-190} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
     --steps ${I15_WALL_STEPS:-300} --warmup 5 --timeout 95 --variant before=explicit --tree "$base" \
-    --variant after=explicit --out "$OUT/run_wall_impact_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -6
+    --variant after=explicit "${after[@]}" --out "$OUT/run_wall_impact_issue15.json" 2>&1 \
+    | grep -v "^Warp\|^Module" | tail -6
 fi
 if [ "$part" = scale ]; then
   # issue 12: explicit throughput and ms/step against particle count (the crucible at the cap, 100k to 2.8M)

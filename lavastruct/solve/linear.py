@@ -51,6 +51,10 @@ class ViscousSolver:
         dev = model.device
         n = model.n
         self.model = model
+        #: the rows the unknown-only kernels are launched over: the fluid rows [0, n_fluid) (the model's
+        #: layout, fluid first), so the Krylov loop's cost follows the fluid, not the boundary; the boundary
+        #: rows of the Krylov vectors are never written and stay zero from allocation
+        self.n_rows = model.n_fluid
         #: int32 (N,) the active flags of the State being solved (set by ``solve``)
         self.active = None
         #: int32 (N,) 1 for a particle with fluid within its support at the solve's stage (solver's
@@ -111,7 +115,7 @@ class ViscousSolver:
             if self.implicit_walls:
                 wp.launch(K.wall_mirror_apply, dim=m.n, device=m.device,
                           inputs=[self.bcols, self.bvals, self.bcount, self.k_b, m.kind, u], outputs=[self.sb])
-            wp.launch(K.apply_assembled, dim=m.n, device=m.device,
+            wp.launch(K.apply_assembled, dim=self.n_rows, device=m.device,
                       inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount,
                               self.k_wall, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w],
                       outputs=[y, self.acc])
@@ -155,7 +159,7 @@ class ViscousSolver:
 
     def _cg(self, grid, x, rho, mu, dt, theta, b, u, stag):
         m, dev = self.model, self.model.device
-        wp.launch(K.cg_init, dim=m.n, device=dev,
+        wp.launch(K.cg_init, dim=self.n_rows, device=dev,
                   inputs=[b, self.wall_rhs, m.mass, self.dinv, m.kind, self.active, self.ap],
                   outputs=[self.r, self.z, self.p, self.acc])
         wp.launch(K.cg_start, dim=1, device=dev, inputs=[self.acc, self.rz, self.bb],
@@ -164,20 +168,20 @@ class ViscousSolver:
         def body():
             self._apply(grid, x, rho, mu, dt, theta, self.p, self.p, self.ap)
             wp.launch(K.cg_alpha, dim=1, device=dev, inputs=[self.acc, self.rz], outputs=[self.alpha])
-            wp.launch(K.cg_update_xr, dim=m.n, device=dev,
+            wp.launch(K.cg_update_xr, dim=self.n_rows, device=dev,
                       inputs=[self.alpha, self.p, self.ap, self.dinv, m.kind, self.active],
                       outputs=[u, self.r, self.z, self.acc])
             wp.launch(K.cg_beta, dim=1, device=dev,
                       inputs=[self.acc, self.rz, self.bb, self.beta, self.tol, self.max_iter, stag],
                       outputs=[self.iters, self.cond, self.rel, self.best])
-            wp.launch(K.cg_update_p, dim=m.n, device=dev, inputs=[self.beta, self.z, m.kind, self.active],
+            wp.launch(K.cg_update_p, dim=self.n_rows, device=dev, inputs=[self.beta, self.z, m.kind, self.active],
                       outputs=[self.p])
 
         wp.capture_while(self.cond, body)
 
     def _bicgstab(self, grid, x, rho, mu, dt, theta, b, u, stag):
         m, dev = self.model, self.model.device
-        wp.launch(K.bicg_init, dim=m.n, device=dev,
+        wp.launch(K.bicg_init, dim=self.n_rows, device=dev,
                   inputs=[b, self.wall_rhs, m.mass, m.kind, self.active, self.ap],
                   outputs=[self.r, self.rhat, self.p, self.vv, self.acc])
         wp.launch(K.bicg_start, dim=1, device=dev, inputs=[self.acc, self.sc, self.bb],
@@ -185,15 +189,15 @@ class ViscousSolver:
 
         def body():
             wp.launch(K.bicg_beta, dim=1, device=dev, inputs=[self.sc])
-            wp.launch(K.bicg_p, dim=m.n, device=dev,
+            wp.launch(K.bicg_p, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
             self._apply(grid, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
             wp.launch(K.bicg_alpha, dim=1, device=dev, inputs=[self.acc, self.sc])
-            wp.launch(K.bicg_s, dim=m.n, device=dev,
+            wp.launch(K.bicg_s, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.s_, self.shat])
             self._apply(grid, x, rho, mu, dt, theta, self.shat, self.s_, self.t_)
             wp.launch(K.bicg_omega, dim=1, device=dev, inputs=[self.acc, self.sc])
-            wp.launch(K.bicg_xr, dim=m.n, device=dev,
+            wp.launch(K.bicg_xr, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind, self.active],
                       outputs=[u, self.r, self.acc])
             wp.launch(K.bicg_check, dim=1, device=dev,

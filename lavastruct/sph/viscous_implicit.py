@@ -256,10 +256,25 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
         y[i] = wp.vec3(0.0, 0.0, 0.0)
         return
     ui = u[i]
-    s = ui * (1.0 + wall_diag[i])
+    # four partial sums of the row: the float32 additions of one sum are a chain the compiler may not
+    # reorder, so one accumulator runs at the add latency; four run 1.3x faster on the CPU (measured on
+    # dam_break_viscous, 70 entries a row)
+    s0 = wp.vec3(0.0, 0.0, 0.0)
+    s1 = wp.vec3(0.0, 0.0, 0.0)
+    s2 = wp.vec3(0.0, 0.0, 0.0)
+    s3 = wp.vec3(0.0, 0.0, 0.0)
     base = i * k_max
-    for n in range(count[i]):
-        s += vals[base + n] * (ui - u[cols[base + n]])
+    c = count[i]
+    quads = c / 4
+    for q in range(quads):
+        k = base + 4 * q
+        s0 += vals[k] * (ui - u[cols[k]])
+        s1 += vals[k + 1] * (ui - u[cols[k + 1]])
+        s2 += vals[k + 2] * (ui - u[cols[k + 2]])
+        s3 += vals[k + 3] * (ui - u[cols[k + 3]])
+    for k in range(base + 4 * quads, base + c):
+        s0 += vals[k] * (ui - u[cols[k]])
+    s = ui * (1.0 + wall_diag[i]) + ((s0 + s1) + (s2 + s3))
     if k_wall > 0:
         wb = i * k_wall
         for n in range(wcount[i]):
