@@ -56,17 +56,23 @@ if [ "$part" = issue15 ] || [ "$part" = issue15+coupled ]; then
   # With $MID_TREE (default .mid if present: the commit that resolved the change), "after" is that tree and
   # "now" this one (later work on top), all in the same call.
   base=${BASE_TREE:-.base}; mid=${MID_TREE:-.mid}; after=(); now=""
-  if [ -d "$mid" ]; then after=(--tree "$mid"); now="--variant now_si=semi_implicit"; fi
-  timeout ${I15_CAP_TIMEOUT:-320} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
+  # now_*: this tree, with its neighbour list (default) and without (solver.neighbour_list = false)
+  if [ -d "$mid" ]; then
+    after=(--tree "$mid")
+    now_si="--variant now_si=semi_implicit --variant now_si_nolist=semi_implicit --set solver.neighbour_list=false"
+    now_ex="--variant now_ex=explicit --variant now_ex_nolist=explicit --set solver.neighbour_list=false"
+    now_wall="--variant now=explicit --variant now_nolist=explicit --set solver.neighbour_list=false"
+  else now_si=""; now_ex=""; now_wall=""; fi
+  timeout ${I15_CAP_TIMEOUT:-400} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
     --set fluid.0.temperature=1100 --steps ${I15_CAP_STEPS:-60} --warmup 3 --timeout 120 \
-    --variant before_si=semi_implicit --tree "$base" --variant after_si=semi_implicit "${after[@]}" $now \
+    --variant before_si=semi_implicit --tree "$base" --variant after_si=semi_implicit "${after[@]}" $now_si \
     --variant now_si_warm=semi_implicit --set solver.linear.extrapolate=false \
-    --variant before_ex=explicit --tree "$base" --variant after_ex=explicit "${after[@]}" \
-    --out "$OUT/run_crucible_cap_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -9
-  timeout ${I15_WALL_TIMEOUT:-190} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
-    --steps ${I15_WALL_STEPS:-300} --warmup 5 --timeout 95 --variant before=explicit --tree "$base" \
-    --variant after=explicit "${after[@]}" --out "$OUT/run_wall_impact_issue15.json" 2>&1 \
-    | grep -v "^Warp\|^Module" | tail -6
+    --variant before_ex=explicit --tree "$base" --variant after_ex=explicit "${after[@]}" $now_ex \
+    --out "$OUT/run_crucible_cap_issue15.json" 2>&1 | grep -v "^Warp\|^Module" | tail -12
+  timeout ${I15_WALL_TIMEOUT:-150} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
+    --steps ${I15_WALL_STEPS:-300} --warmup 5 --timeout 60 --variant before=explicit --tree "$base" \
+    --variant after=explicit "${after[@]}" $now_wall --out "$OUT/run_wall_impact_issue15.json" 2>&1 \
+    | grep -v "^Warp\|^Module" | tail -7
 fi
 if [ "$part" = scale ]; then
   # issue 12: explicit throughput and ms/step against particle count (the crucible at the cap, 100k to 2.8M)

@@ -94,6 +94,7 @@ TABLE: Mapping[str, str] = MappingProxyType({
     "noslip.adami2012": "lavastruct.sph.terms.noslip:EFFECTS",
     "noslip.morris1997": "lavastruct.sph.terms.noslip:EFFECTS",
     "periodic": "lavastruct.sph.terms.periodic:EFFECT",
+    "neighbour_list": "lavastruct.sph.terms.neighbour_list:EFFECT",
     # the time integration (solve/integrators.py): one of the two schemes, or both for "auto"
     "scheme.explicit": "lavastruct.sph.terms.scheme_explicit:EFFECT",
     "scheme.semi_implicit": "lavastruct.sph.terms.scheme_semi_implicit_zago2018:EFFECT",
@@ -268,8 +269,14 @@ def boundary_pass(scene) -> bool:
     return s.boundary_model == "dummy" or s.noslip != "none" or bool(getattr(scene, "body", None))
 
 
+def uses_neighbour_list(scene) -> bool:
+    """The stage's neighbour list is built and read (solver.neighbour_list; sph/neighbours.py)."""
+    return bool(scene.solver.neighbour_list)
+
+
 def _mark_wet(scene) -> tuple[str, ...]:
-    return ("mark_wet",) if skips_dry_boundary(scene) else ()
+    """mark_wet runs when dry boundary particles are skipped and no neighbour list marks them."""
+    return ("mark_wet",) if skips_dry_boundary(scene) and not uses_neighbour_list(scene) else ()
 
 
 def implicit_walls(scene) -> bool:

@@ -293,6 +293,10 @@ def device_bytes_per_particle(scene) -> float:
     # rhoh, ph, a, drho, mu (52); each solver's wet mask (4)
     n_solvers = 2 if s.scheme == "auto" else 1
     per = 36 + 2 * 36 + 52 + 4 * n_solvers
+    if s.neighbour_list:
+        from .solve.linear import neighbour_slots
+
+        per += n_solvers * (4 * neighbour_slots(s.h_factor) + 4)  # each solver's list rows and counts
     size = {"vec3": 12, "float32": 4, "int32": 4}
     state_names = {"x", "v", "rho", "p", "a", "drho", "mu", "active", "mass", "kind", "v_wall"}
     for spec in plan.fields:

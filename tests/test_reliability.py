@@ -360,7 +360,8 @@ def _warp_bytes(root) -> int:
             stack.extend(o)
         elif isinstance(o, dict):
             stack.extend(o.values())
-        elif hasattr(o, "__dict__") and type(o).__module__.startswith(("lavastruct", "newton")):
+        elif hasattr(o, "__dict__") and any(c.__module__.startswith(("lavastruct", "newton")) for c in type(o).__mro__):
+            # (a @wp.struct instance of lavastruct's, e.g. the solvers' Neighbours, has its class in its MRO)
             stack.extend(vars(o).values())
     return total
 

@@ -14,7 +14,7 @@ import warp as wp
 
 from ..motion import BIT as _BIT
 from ..sph.kernels import SphParams, morris_coefficient, pair_viscosity, pressure_pair_force, wendland_f
-from ..sph.neighbours import active_fluid, make_neighbour_sum, minimum_image, particle_fields, wrap_periodic
+from ..sph.neighbours import Neighbours, active_fluid, make_neighbour_sum, minimum_image, particle_fields, wrap_periodic
 
 # motion bits of /bodies/<name>/status: the one table is lavastruct/motion.py
 SLID = wp.constant(_BIT["slid"])
@@ -111,7 +111,7 @@ _body_viscous_sum = make_neighbour_sum(body_viscous_pair, active_fluid)
 
 
 @wp.kernel
-def body_loads(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+def body_loads(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
                kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
                start: int, include_viscosity: int, force: wp.array(dtype=wp.vec3)):
@@ -124,11 +124,11 @@ def body_loads(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.
     i = start + tid
     fields = BodyLoadFields(x=x, kind=kind, active=active, mass=mass, rho=rho, p=p, v=v, mu=mu)
     b = BodyParticle(mi=mass[i], pi=p[i], rhoi=rho[i], vi=v[i], viscosity=include_viscosity)
-    force[tid] = _body_load_sum(grid, P, fields, x[i], P.support, b, wp.vec3(0.0, 0.0, 0.0))
+    force[tid] = _body_load_sum(nb, P, fields, i, x[i], P.support, b, wp.vec3(0.0, 0.0, 0.0))
 
 
 @wp.kernel
-def body_viscous_implicit(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+def body_viscous_implicit(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                           mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                           active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
                           v_fluid: wp.array(dtype=wp.vec3), v_wall_stage: wp.array(dtype=wp.vec3),
@@ -147,7 +147,7 @@ def body_viscous_implicit(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.ve
         vi = known[i] - sb[i]
     fields = BodyViscousFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=v_fluid, mu=mu)
     b = BodyParticle(mi=mass[i], pi=0.0, rhoi=rho[i], vi=vi, viscosity=1)  # the pressure is not read
-    force[tid] = force[tid] + _body_viscous_sum(grid, P, fields, x[i], P.support, b, wp.vec3(0.0, 0.0, 0.0))
+    force[tid] = force[tid] + _body_viscous_sum(nb, P, fields, i, x[i], P.support, b, wp.vec3(0.0, 0.0, 0.0))
 
 
 @wp.kernel

@@ -287,7 +287,7 @@ class NewtonCoupling(Extension):
         x, v, rho, p = solver.stage_arrays(1)
         visc = 1 if (solver.name == "explicit" and getattr(solver, "viscous", 0)) else 0
         wp.launch(K.body_loads, dim=self.nbb, device=m.device,
-                  inputs=[solver.grid.id, m.params, x, v, rho, p, m.mass, m.kind, solver.state_in.active, w.mu,
+                  inputs=[solver.nb, m.params, x, v, rho, p, m.mass, m.kind, solver.state_in.active, w.mu,
                           self.start, visc],
                   outputs=[self.body_force])
 
@@ -304,7 +304,7 @@ class NewtonCoupling(Extension):
                 wp.launch(VI.wall_mirror_apply, dim=m.n, device=dev,
                           inputs=[lin.bcols, lin.bvals, lin.bcount, lin.k_b, m.kind, so.v], outputs=[self._sb])
             wp.launch(K.body_viscous_implicit, dim=self.nbb, device=dev,
-                      inputs=[solver.grid.id, m.params, w.xh, w.rhoh, m.mass, m.kind, solver.state_in.active, w.mu,
+                      inputs=[solver.nb, m.params, w.xh, w.rhoh, m.mass, m.kind, solver.state_in.active, w.mu,
                               so.v, w.vh, implicit, known, sb, self.start],
                       outputs=[self.body_force])
         self.F.zero_()

@@ -41,7 +41,7 @@ import warp as wp
 
 from ..effects import Effect, FieldSpec
 from ..sph.kernels import FLUID, SphParams, wendland_f, wendland_w
-from ..sph.neighbours import active_any, active_solid, make_neighbour_sum, pair_within, particle_fields
+from ..sph.neighbours import Neighbours, active_any, active_solid, make_neighbour_sum, pair_within, particle_fields
 from .heat_cleary_monaghan1999 import particle_volume
 
 #: Effect ``heat.cooling_radiation_convection`` (step hooks: extension.py HeatExtension).
@@ -104,14 +104,14 @@ _solid_scan = make_neighbour_sum(found, active_solid, pair_within)
 
 
 @wp.func
-def solid_ahead(grid: wp.uint64, P: SphParams, pf: ColourFields, xi: wp.vec3, n: wp.vec3, offset: float,
+def solid_ahead(nb: Neighbours, P: SphParams, pf: ColourFields, xi: wp.vec3, n: wp.vec3, offset: float,
                 radius: float):
     """1 if a boundary (solid) particle lies in the ball of radius h centred at x_i + h n, n the
     outward unit normal -grad c / |grad c|: the kernel-sum deficit then faces a solid, not air
     (a scan region in the spirit of Marrone et al. 2010, J. Comput. Phys. 229:3652, restricted
     to solid neighbours so that the fluid second layer of a curved surface stays flagged).
     The scan queries the periodic images of the ball's centre within its radius."""
-    return _solid_scan(grid, P, pf, xi + offset * n, radius, 0, int(0))
+    return _solid_scan(nb, P, pf, -1, xi + offset * n, radius, 0, int(0))
 
 
 @wp.struct
@@ -136,7 +136,7 @@ _colour_sums = make_neighbour_sum(colour_pair, active_any)
 
 
 @wp.kernel
-def heat_surface_cooling(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+def heat_surface_cooling(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                          mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                          active: wp.array(dtype=wp.int32), T: wp.array(dtype=float), cp_fluid: float,
                          vol_solid: float, c_cut: float, inv_s_lat: float, emissivity: float, h_c: float,
@@ -144,7 +144,7 @@ def heat_surface_cooling(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     """Free-surface flag and area A_i (written to ``area``), and dTdt_i -= q_i A_i / (m_i c_p)
     (added to the conduction rate when accumulate, else written)."""
     tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = wp.hash_grid_point_id(nb.grid, tid)
     if kind[i] != FLUID or active[i] == 0:
         area[i] = 0.0
         if accumulate == 0:
@@ -155,12 +155,12 @@ def heat_surface_cooling(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     fields = ColourFields(x=x, kind=kind, active=active, mass=mass, rho=rho)
     s = ColourSums()
     s.c = Vi * wendland_w(0.0, P.h, P.alpha_d)
-    s = _colour_sums(grid, P, fields, xi, P.support, vol_solid, s)
+    s = _colour_sums(nb, P, fields, i, xi, P.support, vol_solid, s)
     A = float(0.0)
     grad = s.grad
     gl = wp.length(grad)
     if s.c < c_cut and gl > 0.0:
-        if solid_ahead(grid, P, fields, xi, -grad / gl, P.h, P.h) == 0:
+        if solid_ahead(nb, P, fields, xi, -grad / gl, P.h, P.h) == 0:
             A = Vi * gl * inv_s_lat
     area[i] = A
     Ti = T[i]

@@ -102,15 +102,15 @@ class HeatExtension(Extension):
         T = stage_temperature(solver, stage)
         if self.conduction:
             wp.launch(cond.heat_wall_temperature, dim=m.n, device=m.device,
-                      inputs=[solver.grid.id, m.params, x, m.kind, active, self.mode, m.wall_nd, self.T_fixed,
+                      inputs=[solver.nb, m.params, x, m.kind, active, self.mode, m.wall_nd, self.T_fixed,
                               solver.wet], outputs=[T])
             wp.launch(cond.heat_conduction_cleary_monaghan1999, dim=m.n, device=m.device,
-                      inputs=[solver.grid.id, m.params, x, rho, m.mass, m.kind, active, self.mode, T, self.k,
+                      inputs=[solver.nb, m.params, x, rho, m.mass, m.kind, active, self.mode, T, self.k,
                               self.rhoc, h.cp, self.vol_solid, 1 if stage == 0 else 0],
                       outputs=[w.extra["dTdt"], w.dt_terms])
         if self.cooling:
             wp.launch(cool.heat_surface_cooling, dim=m.n, device=m.device,
-                      inputs=[solver.grid.id, m.params, x, rho, m.mass, m.kind, active, T, h.cp, self.vol_solid,
+                      inputs=[solver.nb, m.params, x, rho, m.mass, m.kind, active, T, h.cp, self.vol_solid,
                               self.c_cut, self.inv_s_lat, h.emissivity, h.h_c, h.T_air, 1 if self.conduction else 0],
                       outputs=[w.extra["surface_area"], w.extra["dTdt"]])
 
@@ -192,7 +192,7 @@ class YieldViscosity(Extension):
         gd = w.extra["strain_rate"]
         T = stage_temperature(solver, stage) if self.per_particle else None
         wp.launch(yield_papanastasiou1987.rheology_strain_rate, dim=m.n, device=m.device,
-                  inputs=[solver.grid.id, m.params, x, v, rho, m.mass, m.kind, solver.state_in.active], outputs=[gd])
+                  inputs=[solver.nb, m.params, x, v, rho, m.mass, m.kind, solver.state_in.active], outputs=[gd])
         wp.launch(yield_papanastasiou1987.rheology_papanastasiou1987, dim=m.n, device=m.device,
                   inputs=[gd, m.kind, *self.args, T, *self.law_args], outputs=[w.mu])
 

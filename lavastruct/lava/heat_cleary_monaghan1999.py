@@ -21,7 +21,8 @@ import warp as wp
 
 from ..effects import Effect
 from ..sph.kernels import FLUID, SphParams, mirror_height, mirror_ratio, wendland_f, wendland_w
-from ..sph.neighbours import ShepardSums, active_any, active_fluid, make_neighbour_sum, neighbour_pair, particle_fields
+from ..sph.neighbours import (Neighbours, ShepardSums, active_any, active_fluid, make_neighbour_sum, neighbour_pair,
+                              particle_fields)
 
 #: Effect ``heat.conduction_cleary_monaghan1999`` (step hooks: extension.py HeatExtension, after the mirrored
 #: temperature of fixed-temperature solids, kernel heat_wall_temperature).
@@ -78,7 +79,7 @@ _conduction_sum = make_neighbour_sum(conduction_term, active_any)
 
 
 @wp.kernel
-def heat_conduction_cleary_monaghan1999(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3),
+def heat_conduction_cleary_monaghan1999(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3),
                                         rho: wp.array(dtype=float), mass: wp.array(dtype=float),
                                         kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
                                         mode: wp.array(dtype=wp.int32), T: wp.array(dtype=float),
@@ -87,7 +88,7 @@ def heat_conduction_cleary_monaghan1999(grid: wp.uint64, P: SphParams, x: wp.arr
                                         dTdt: wp.array(dtype=float), dt_terms: wp.array(dtype=float)):
     """dTdt_i from conduction (overwrites dTdt); dt_terms[3] <- min (rho c) h^2 / k at want_dt."""
     tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = wp.hash_grid_point_id(nb.grid, tid)
     mi = mode[i]
     if active[i] == 0 or mi == MODE_FIXED:
         dTdt[i] = 0.0
@@ -98,7 +99,7 @@ def heat_conduction_cleary_monaghan1999(grid: wp.uint64, P: SphParams, x: wp.arr
         rhoc = rho[i] * cp_fluid
     fields = ConductionFields(x=x, kind=kind, active=active, mass=mass, rho=rho, T=T, k_th=k_th)
     args = ConductionArgs(ki=ki, Ti=T[i], vol_solid=vol_solid)
-    acc = _conduction_sum(grid, P, fields, x[i], P.support, args, float(0.0))
+    acc = _conduction_sum(nb, P, fields, i, x[i], P.support, args, float(0.0))
     dTdt[i] = acc * P.visc_scale / rhoc
     if want_dt != 0 and ki > 0.0:
         wp.atomic_min(dt_terms, 3, rhoc * P.h * P.h / ki)
@@ -118,7 +119,7 @@ _wall_temperature_sums = make_neighbour_sum(wall_temperature_pair, active_fluid,
 
 
 @wp.kernel
-def heat_wall_temperature(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
+def heat_wall_temperature(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
                           active: wp.array(dtype=wp.int32), mode: wp.array(dtype=wp.int32),
                           wall_nd: wp.array(dtype=wp.vec4), T_fixed: wp.array(dtype=float),
                           wet: wp.array(dtype=wp.int32), T: wp.array(dtype=float)):
@@ -133,14 +134,14 @@ def heat_wall_temperature(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.ve
     Writes only fixed-solid entries, reads only fluid ones. A dry particle (``wet`` 0: no fluid within
     the support, fluid.mark_wet of the same stage) takes T_w directly, without its neighbour loop."""
     tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = wp.hash_grid_point_id(nb.grid, tid)
     if mode[i] != MODE_FIXED:
         return
     if wet[i] == 0:
         T[i] = T_fixed[i]
         return
     nd = wall_nd[i]
-    s = _wall_temperature_sums(grid, P, WallTemperatureFields(x=x, kind=kind, active=active, T=T), x[i], P.support, nd,
+    s = _wall_temperature_sums(nb, P, WallTemperatureFields(x=x, kind=kind, active=active, T=T), i, x[i], P.support, nd,
                                ShepardSums())
     sw = s.sw
     Tw = T_fixed[i]

@@ -21,7 +21,7 @@ import warp as wp
 
 from ..effects import Effect, FieldSpec
 from ..sph.kernels import FLUID, SphParams, wendland_f
-from ..sph.neighbours import active_any, make_neighbour_sum, particle_fields
+from ..sph.neighbours import Neighbours, active_any, make_neighbour_sum, particle_fields
 from .yield_stress_dragoni1989 import dragoni1989_yield_stress
 
 #: Effect ``rheology.papanastasiou1987`` (step hooks: extension.py YieldViscosity).
@@ -64,18 +64,18 @@ _velocity_gradient = make_neighbour_sum(velocity_gradient_pair, active_any)
 
 
 @wp.kernel
-def rheology_strain_rate(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+def rheology_strain_rate(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                          rho: wp.array(dtype=float), mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                          active: wp.array(dtype=wp.int32), gd: wp.array(dtype=float)):
     """gd_i = sqrt(2 D_i:D_i) from L_i = sum_j (m_j/rho_j) (v_j - v_i) (x) grad_i W_ij [1/s], fluid particles."""
     tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = wp.hash_grid_point_id(nb.grid, tid)
     if kind[i] != FLUID or active[i] == 0:
         gd[i] = 0.0
         return
     fields = StrainRateFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=v)
     L0 = wp.mat33(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    L = _velocity_gradient(grid, P, fields, x[i], P.support, v[i], L0)
+    L = _velocity_gradient(nb, P, fields, i, x[i], P.support, v[i], L0)
     D = 0.5 * (L + wp.transpose(L))
     gd[i] = wp.sqrt(2.0 * wp.ddot(D, D))
 

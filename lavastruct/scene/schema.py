@@ -122,6 +122,9 @@ class SolverConfig:
     skip_dry_boundary: bool = param(True, doc="boundary particles with no fluid within the kernel support skip "
                                               "their neighbour loops (same results; false: every boundary "
                                               "particle runs them, for comparison)")
+    neighbour_list: bool = param(True, doc="query the hash grid once per particle and stage and let every "
+                                           "neighbour pass of the stage read that list (same results, the same "
+                                           "pairs in the same order; false: every pass queries the grid)")
     cfl: CflConfig = section(CflConfig)
     linear: LinearSolverConfig = section(LinearSolverConfig)
 

@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..effects import boundary_pass, skips_dry_boundary
+from ..effects import boundary_pass, skips_dry_boundary, uses_neighbour_list
 from ..sph import fluid as F
+from ..sph import neighbours as N
 from . import initial_guess as G
-from .linear import ViscousSolver
+from .linear import ViscousSolver, neighbour_slots
 
 
 class Extension:
@@ -58,6 +59,30 @@ class Extension:
     def correct(self, solver): ...
 
 
+#: fluid.mark_wet's reach and the neighbour list's radius, in units of the support 2h: a particle left dry has
+#: no fluid within the support however the pair distance rounds, and every sum (radius 2h) reads the list
+WET_REACH = 1.0 + 1e-4
+
+
+def make_neighbours(model, grid) -> N.Neighbours:
+    """The Neighbours of a solver: its HashGrid and, with solver.neighbour_list, the list arrays, allocated once:
+    index int32 (N * width,) (width = neighbour_slots: 1.5 x the lattice points in the support, a multiple of 8;
+    a longer row falls back to the grid query) and count int32 (N,). Rows are contiguous on the CPU and
+    interleaved on CUDA (slot stride N: neighbouring threads read neighbouring words)."""
+    nb = N.Neighbours()
+    nb.grid = grid.id
+    nb.radius = WET_REACH * model.support
+    on = uses_neighbour_list(model.scene) and model.n > 0
+    nb.on = 1 if on else 0
+    width = neighbour_slots(model.h / model.dp) if on else 1
+    nb.width = width
+    nb.index = wp.zeros(model.n * width if on else 1, dtype=wp.int32, device=model.device)
+    nb.count = wp.full(model.n if on else 1, -1, dtype=wp.int32, device=model.device)
+    cuda = wp.get_device(model.device).is_cuda
+    nb.row_stride, nb.slot_stride = (1, model.n) if cuda else (width, 1)
+    return nb
+
+
 class _Base:
     name = "base"
 
@@ -80,6 +105,9 @@ class _Base:
         # with solver.skip_dry_boundary = false every particle stays wet (no skipping)
         self.skip_dry = skips_dry_boundary(model.scene)
         self.wet = wp.ones(model.n, dtype=wp.int32, device=model.device)
+        #: the stage's neighbour search, passed to every pair kernel: the grid and (solver.neighbour_list) the
+        #: list built from it each stage (sph/neighbours.py Neighbours)
+        self.nb = make_neighbours(model, self.grid)
         #: the States of the step being launched (set by step(); read by the effects' hooks)
         self.state_in = self.state_out = None
         #: [s] the host dt of the step being launched, None when adaptive (the body coupling steps Newton with it)
@@ -110,14 +138,21 @@ class _Base:
         self.grid.build(x, self.cell)
         if self.skip_dry:
             self.wet.zero_()
+        if self.nb.on:
+            # one query per particle and stage; the fluid's also marks the wet boundary (mark_wet's rule)
+            wp.launch(N.make_neighbour_list(bool(self.skip_dry)), dim=m.n, device=m.device,
+                      inputs=[self.nb, m.params, x, m.kind, active, self.wet])
+            if m.n_boundary:
+                wp.launch(N.neighbour_list_solid, dim=m.n, device=m.device,
+                          inputs=[self.nb, m.params, x, m.kind, self.wet, m.body_start])
+        elif self.skip_dry:
             wp.launch(F.mark_wet, dim=m.n, device=m.device,
-                      inputs=[self.grid.id, m.params, x, m.kind, active, m.support * (1.0 + 1e-4)],
-                      outputs=[self.wet])
+                      inputs=[self.nb, m.params, x, m.kind, active, WET_REACH * m.support], outputs=[self.wet])
         if self.boundary_pass:
             # specialised per scene: dummy pressure, no-slip rule, bodies (absent terms are not compiled)
             boundary_state = F.make_boundary_state(bool(self.dummy), int(self.noslip), m.n_body_particles > 0)
             wp.launch(boundary_state, dim=m.n, device=m.device,
-                      inputs=[self.grid.id, m.params, x, v, rho, p, m.kind, active, m.v_wall, m.wall_nd,
+                      inputs=[self.nb, m.params, x, v, rho, p, m.kind, active, m.v_wall, m.wall_nd,
                               m.body_start, self.wet])
         for e in self.extensions:
             e.before_rates(self, stage)
@@ -125,7 +160,7 @@ class _Base:
         fluid_rates = F.make_fluid_rates(bool(include_viscosity), int(m.params.diffusion), bool(want_dt),
                                          bool(m.dynamic_boundary))
         wp.launch(fluid_rates, dim=m.n, device=m.device,
-                  inputs=[self.grid.id, m.params, x, v, rho, p, m.mass, m.kind, active, w.mu, m.v_wall,
+                  inputs=[self.nb, m.params, x, v, rho, p, m.mass, m.kind, active, w.mu, m.v_wall,
                           m.body_start, self.wet],
                   outputs=[w.a, w.drho, w.dt_terms])
         for e in self.extensions:
@@ -250,7 +285,7 @@ class SemiImplicitSolver(_Base):
                 wp.copy(self.t_prev, si.t)
             elif warm:
                 wp.copy(w.vh, si.v)
-            self.linear.solve(self.grid, si.x, si.rho, w.mu, si.v, si.active, w.dt, 0.5, self.v_new, w.vh)
+            self.linear.solve(self.nb, si.x, si.rho, w.mu, si.v, si.active, w.dt, 0.5, self.v_new, w.vh)
         # 3) inviscid rates at n*
         self._rates(1, 0)
         # 4) u^(n+1) from (I - dt V*) u = u^n + a_bar* dt, then trapezoidal positions
@@ -263,7 +298,7 @@ class SemiImplicitSolver(_Base):
                           outputs=[self.v_new])
             elif warm:
                 wp.copy(self.v_new, w.vh)
-            self.linear.solve(self.grid, w.xh, w.rhoh, w.mu, w.vh, si.active, w.dt, 1.0, self.rhs, self.v_new)
+            self.linear.solve(self.nb, w.xh, w.rhoh, w.mu, w.vh, si.active, w.dt, 1.0, self.rhs, self.v_new)
         wp.launch(F.corrector_semi_implicit, dim=m.n, device=m.device,
                   inputs=[m.params, w.dt, si.x, si.v, si.rho, si.p, si.active, self.v_new, w.drho, m.kind,
                           m.dynamic_boundary], outputs=[so.x, so.v, so.rho, so.p, so.active])

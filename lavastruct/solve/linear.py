@@ -109,7 +109,7 @@ class ViscousSolver:
         self._read = 0
 
     # -- one product y = A u, accumulating w . y and y . y ------------------------------------
-    def _apply(self, grid, x, rho, mu, dt, theta, u, w, y):
+    def _apply(self, nb, x, rho, mu, dt, theta, u, w, y):
         m = self.model
         if self.operator == "assembled":
             if self.implicit_walls:
@@ -121,13 +121,14 @@ class ViscousSolver:
                       outputs=[y, self.acc])
         else:
             wp.launch(K.apply_matrix_free, dim=m.n, device=m.device,
-                      inputs=[grid.id, m.params, x, rho, m.mass, m.kind, self.active, mu, dt, theta,
+                      inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, dt, theta,
                               self.wall_diag, u, w], outputs=[y, self.acc])
 
-    def solve(self, grid, x, rho, mu, v_known, active, dt, theta, b, u):
+    def solve(self, nb, x, rho, mu, v_known, active, dt, theta, b, u):
         """Solve in place: ``u`` holds the initial guess on entry and the solution on exit.
 
-        grid: HashGrid built on ``x``; x [m], rho [kg/m^3], mu [Pa s] of the stage the operator
+        nb: the stage's neighbour search (sph/neighbours.py Neighbours: the HashGrid built on ``x`` and its
+        list); x [m], rho [kg/m^3], mu [Pa s] of the stage the operator
         is evaluated at; v_known [m/s] the stage's wall-particle velocities (used when walls are
         lagged); active int32 (N,) of the step's state_in; dt [s] device array; theta [-] fraction
         of dt (1/2 predictor, 1 corrector); b [m/s] right-hand side.
@@ -138,26 +139,26 @@ class ViscousSolver:
         store = 1 if self.operator == "assembled" else 0
         if self.implicit_walls:
             wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev,
-                      inputs=[grid.id, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
+                      inputs=[nb, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
                               self.k_b], outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow,
                                                   self.wet])
             v_known = self.known
         wp.launch(K.assemble_viscous, dim=m.n, device=dev,
-                  inputs=[grid.id, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,
+                  inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,
                           self.k_max, self.k_wall],
                   outputs=[self.cols, self.vals, self.count, self.wcols, self.wvals, self.wcount, self.wall_diag,
                            self.wall_rhs, self.dinv, self.overflow])
-        self._apply(grid, x, rho, mu, dt, theta, u, u, self.ap)
+        self._apply(nb, x, rho, mu, dt, theta, u, u, self.ap)
         self.acc.zero_()
         stag = 1 if self.stagnation else 0
         if self.method == "cg":
-            self._cg(grid, x, rho, mu, dt, theta, b, u, stag)
+            self._cg(nb, x, rho, mu, dt, theta, b, u, stag)
         else:
-            self._bicgstab(grid, x, rho, mu, dt, theta, b, u, stag)
+            self._bicgstab(nb, x, rho, mu, dt, theta, b, u, stag)
         wp.launch(K.cg_record, dim=1, device=dev, inputs=[self.iters, self.rel, self.tol, stag],
                   outputs=[self.stats, self.history])
 
-    def _cg(self, grid, x, rho, mu, dt, theta, b, u, stag):
+    def _cg(self, nb, x, rho, mu, dt, theta, b, u, stag):
         m, dev = self.model, self.model.device
         wp.launch(K.cg_init, dim=self.n_rows, device=dev,
                   inputs=[b, self.wall_rhs, m.mass, self.dinv, m.kind, self.active, self.ap],
@@ -166,7 +167,7 @@ class ViscousSolver:
                   outputs=[self.iters, self.cond, self.best])
 
         def body():
-            self._apply(grid, x, rho, mu, dt, theta, self.p, self.p, self.ap)
+            self._apply(nb, x, rho, mu, dt, theta, self.p, self.p, self.ap)
             wp.launch(K.cg_alpha, dim=1, device=dev, inputs=[self.acc, self.rz], outputs=[self.alpha])
             wp.launch(K.cg_update_xr, dim=self.n_rows, device=dev,
                       inputs=[self.alpha, self.p, self.ap, self.dinv, m.kind, self.active],
@@ -179,7 +180,7 @@ class ViscousSolver:
 
         wp.capture_while(self.cond, body)
 
-    def _bicgstab(self, grid, x, rho, mu, dt, theta, b, u, stag):
+    def _bicgstab(self, nb, x, rho, mu, dt, theta, b, u, stag):
         m, dev = self.model, self.model.device
         wp.launch(K.bicg_init, dim=self.n_rows, device=dev,
                   inputs=[b, self.wall_rhs, m.mass, m.kind, self.active, self.ap],
@@ -191,11 +192,11 @@ class ViscousSolver:
             wp.launch(K.bicg_beta, dim=1, device=dev, inputs=[self.sc])
             wp.launch(K.bicg_p, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
-            self._apply(grid, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
+            self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
             wp.launch(K.bicg_alpha, dim=1, device=dev, inputs=[self.acc, self.sc])
             wp.launch(K.bicg_s, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.s_, self.shat])
-            self._apply(grid, x, rho, mu, dt, theta, self.shat, self.s_, self.t_)
+            self._apply(nb, x, rho, mu, dt, theta, self.shat, self.s_, self.t_)
             wp.launch(K.bicg_omega, dim=1, device=dev, inputs=[self.acc, self.sc])
             wp.launch(K.bicg_xr, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind, self.active],

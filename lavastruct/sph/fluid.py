@@ -22,8 +22,8 @@ import warp as wp
 from .kernels import (BOUNDARY, DIFFUSION_FOURTAKAS, DIFFUSION_NONE, FLUID, SphParams, mirror_height,
                       mirror_ratio, morris_coefficient, pair_viscosity, sound_speed, tait_density, tait_pressure,
                       wendland_f, wendland_w)
-from .neighbours import (ShepardSums, active_fluid, make_neighbour_sum, neighbour_pair, pair_within, particle_fields,
-                         solid, wrap_periodic)
+from .neighbours import (Neighbours, ShepardSums, active_fluid, make_neighbour_sum, neighbour_pair, pair_within,
+                         particle_fields, solid, wrap_periodic)
 
 BoundaryStateFields = particle_fields("rho", "p", "v")
 MarkWetFields = particle_fields()
@@ -62,7 +62,7 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
     boundary_sums = make_neighbour_sum(boundary_state_pair, active_fluid, neighbour_pair)
 
     @wp.kernel(module="unique", name="boundary_state")
-    def boundary_state(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+    def boundary_state(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                        rho: wp.array(dtype=float), p: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                        active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
                        wall_nd: wp.array(dtype=wp.vec4), body_start: int, wet: wp.array(dtype=wp.int32)):
@@ -87,7 +87,7 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
         Writes only boundary entries and reads only fluid ones, so it runs in place. A dry particle
         (wet[i] = 0, mark_wet: no fluid within the support) takes the no-neighbour values directly."""
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = wp.hash_grid_point_id(nb.grid, tid)
         if kind[i] != BOUNDARY:
             return
         dummy = wp.static(bool(dummy_pressure))
@@ -101,7 +101,7 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
             return
         nd = wall_nd[i]
         fields = BoundaryStateFields(x=x, kind=kind, active=active, rho=rho, p=p, v=v)
-        s = boundary_sums(grid, P, fields, x[i], P.support, nd, ShepardSums())
+        s = boundary_sums(nb, P, fields, i, x[i], P.support, nd, ShepardSums())
         sw = s.sw
         vw = v_wall[i]
         if sw > 0.0:
@@ -137,7 +137,7 @@ _mark_wet = make_neighbour_sum(mark_wet_pair, solid, pair_within)
 
 
 @wp.kernel
-def mark_wet(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
+def mark_wet(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
              active: wp.array(dtype=wp.int32), reach: float, wet: wp.array(dtype=wp.int32)):
     """wet[j] = 1 for every non-fluid particle j within ``reach`` of an active fluid particle (wet must
     be zeroed before; fluid rows are left as they are). reach = support (1 + 1e-4): a particle left dry
@@ -145,10 +145,10 @@ def mark_wet(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp
     (boundary_state, fluid_rates) changes no result. One loop over the fluid particles: the cost
     follows the wetted boundary, not the whole boundary (issue 12)."""
     tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = wp.hash_grid_point_id(nb.grid, tid)
     if kind[i] != FLUID or active[i] == 0:
         return
-    _mark_wet(grid, P, MarkWetFields(x=x, kind=kind, active=active), x[i], reach, wet, int(0))
+    _mark_wet(nb, P, MarkWetFields(x=x, kind=kind, active=active), i, x[i], reach, wet, int(0))
 
 
 @wp.struct
@@ -222,7 +222,7 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
     rates_sums = make_neighbour_sum(fluid_rates_pair, fluid_rates_accept)
 
     @wp.kernel(module="unique", name="fluid_rates")
-    def fluid_rates(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+    def fluid_rates(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                     rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
                     kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
                     v_wall: wp.array(dtype=wp.vec3), body_start: int, wet: wp.array(dtype=wp.int32),
@@ -239,7 +239,7 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
         A dry boundary particle (wet[i] = 0: no fluid within the support, mark_wet) has no pair term:
         drho = 0 without its neighbour loop."""
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = wp.hash_grid_point_id(nb.grid, tid)
         ki = kind[i]
         skip = active[i] == 0
         if ki != FLUID:
@@ -261,7 +261,7 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
         mui = mu[i]
         fields = FluidRatesFields(x=x, kind=kind, active=active, mass=mass, rho=rho, p=p, v=v, v_wall=v_wall, mu=mu)
         args = FluidRatesArgs(ki=ki, vi=vi, vci=vci, rhoi=rhoi, pterm_i=pi / (rhoi * rhoi), mui=mui)
-        s = rates_sums(grid, P, fields, x[i], P.support, args, FluidRatesSums())
+        s = rates_sums(nb, P, fields, i, x[i], P.support, args, FluidRatesSums())
         drho[i] = s.dr
         acc = s.acc
         if ki == FLUID:

@@ -26,6 +26,17 @@ The support rule (one rule, two sums):
     heat_wall_temperature, probes: a wall particle or probe point and its fluid neighbours, so j
     is never the centre itself) keep r = 0 (``neighbour_pair``): a fluid particle that coincides
     with the point has the largest weight W(0), and dropping it would make the interpolant jump.
+The neighbour list of a stage (``Neighbours``, solver.neighbour_list): the hash-grid query is made once
+per particle and stage (``make_neighbour_list``, ``neighbour_list_solid``) and every sum of the stage
+reads the list row of its centre instead of querying again. A row holds, in the query's order, every
+candidate j within the list radius (support (1 + 1e-4), at least every sum's radius) of each periodic
+image k, coded j * 32 + k; a sum then applies its own filter and pair test to the row as it would to
+the query's candidates, so it folds the same pairs in the same order: the result is bit-identical to the
+query path (tests/test_neighbour_list.py). A centre without a row (count -1: a dry wall particle, a row
+longer than the list's width, a sum whose radius exceeds the list's, a point that is not a particle such
+as a probe: i = -1) takes the query path. On the CPU a row is contiguous (row stride = width); on CUDA the
+slots are (slot stride = N) so that neighbouring threads read neighbouring words.
+
 Before this module the first kind tested ``r2 >= sup2 or r2 == 0`` and the second ``r >= support``
 on r = |r_ij|; both are the rule above (the second now tests r^2, identical except where sqrt
 rounds r^2 just below (2h)^2 to exactly 2h, where W = 0 to float32 precision).
@@ -184,13 +195,104 @@ def solid(pf: Any, a: Any, j: int):
     return pf.kind[j] != FLUID
 
 
+#: bits of a list entry that hold the periodic image k (< 27) of the pair: entry = j * 32 + k
+IMAGE_CODE = wp.constant(32)
+
+
+@wp.struct
+class Neighbours:
+    """The neighbour search of a stage: the hash grid and (on != 0) the list built from it (module docstring).
+
+    grid: wp.HashGrid id, built on the stage's positions; index int32 (N * width,): entry e of row i at
+    i * row_stride + e * slot_stride, j * 32 + k; count int32 (N,): the row's length, -1 without a row;
+    width: slots per row; radius [m]: the list radius (sums with a radius up to it read the list)."""
+
+    grid: wp.uint64
+    index: wp.array(dtype=wp.int32)
+    count: wp.array(dtype=wp.int32)
+    row_stride: int
+    slot_stride: int
+    width: int
+    radius: float
+    on: int
+
+
+@wp.func(inline=True)
+def list_row(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32), i: int,
+             wet: wp.array(dtype=wp.int32), mark: int):
+    """Row i of the list: every j within nb.radius of each periodic image of x_i, in the hash grid's order
+    (the order of the query path); with mark != 0 also wet[j] = 1 for every boundary j among them (the
+    rule of fluid.mark_wet, whose reach is the list radius). Returns the row's length, or -1 when it has
+    more than nb.width entries (the centre then takes the query path)."""
+    xi = x[i]
+    n = int(0)
+    base = i * nb.row_stride
+    for k in range(P.n_images):
+        xq, sh, needed = periodic_image(k, xi, P)
+        if not needed:
+            continue
+        q = wp.hash_grid_query(nb.grid, xq, nb.radius)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            rij, r2, inside = pair_within(xq, x[j], nb.radius)
+            if not inside:
+                continue
+            if mark != 0:
+                if kind[j] != FLUID:
+                    wet[j] = 1
+            if n < nb.width:
+                nb.index[base + n * nb.slot_stride] = j * IMAGE_CODE + k
+            n += 1
+    if n > nb.width:
+        n = -1
+    return n
+
+
+@functools.cache
+def make_neighbour_list(mark: bool):
+    """The list rows of the active fluid particles (kernel "neighbour_list"), with ``mark`` also the wet mask of
+    the boundary (fluid.mark_wet's rule, wet zeroed before): the one query of each fluid particle in the stage.
+    Rows of inactive fluid particles get count -1; boundary rows are left to ``neighbour_list_solid``."""
+
+    @wp.kernel(module="unique", name="neighbour_list")
+    def neighbour_list(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
+                       active: wp.array(dtype=wp.int32), wet: wp.array(dtype=wp.int32)):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(nb.grid, tid)
+        if kind[i] != FLUID:
+            return
+        if active[i] == 0:
+            nb.count[i] = -1
+            return
+        nb.count[i] = list_row(nb, P, x, kind, i, wet, wp.static(1 if mark else 0))
+
+    return neighbour_list
+
+
+@wp.kernel
+def neighbour_list_solid(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
+                         wet: wp.array(dtype=wp.int32), body_start: int):
+    """The list rows of the boundary particles that sum over neighbours this stage: the wet ones (wet[i] != 0,
+    after ``neighbour_list`` marked them; all when the scene does not skip dry ones) and the body particles
+    (rows from body_start); the others get count -1 (a kernel that still sums for them queries the grid)."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(nb.grid, tid)
+    if kind[i] == FLUID:
+        return
+    if wet[i] == 0 and i < body_start:
+        nb.count[i] = -1
+        return
+    nb.count[i] = list_row(nb, P, x, kind, i, wet, 0)
+
+
 @functools.cache
 def make_neighbour_sum(term, accept, pair=interaction_pair):
     """The neighbour loop of a pair kernel (module docstring), a @wp.func
 
-        acc = neighbour_sum(grid, P, pf, xi, radius, a, acc)
+        acc = neighbour_sum(nb, P, pf, i, xi, radius, a, acc)
 
-    over the periodic images x_i + s_k of point xi and, for each, the hash-grid neighbours j within
+    over the periodic images x_i + s_k of point xi (particle i, or i = -1 for a point that is no particle) and,
+    for each, the neighbours j (list row i of nb, or the hash grid's query) within
     ``radius`` (P.support, or a kernel's own radius) that ``accept(pf, a, j)`` takes and whose pair test
     ``pair(x_i + s_k, pf.x[j], radius)`` holds (``interaction_pair``: 0 < r < radius; ``neighbour_pair``:
     r < radius, r = 0 included; ``pair_within``: r < radius); each such pair folds
@@ -209,20 +311,37 @@ def make_neighbour_sum(term, accept, pair=interaction_pair):
     (term, accept, pair)."""
 
     @wp.func(inline=True)
-    def neighbour_sum(grid: wp.uint64, P: SphParams, pf: Any, xi: wp.vec3, radius: float, a: Any, acc: Any):
-        for k in range(P.n_images):
-            xq, sh, needed = periodic_image(k, xi, P)
-            if not needed:
-                continue
-            q = wp.hash_grid_query(grid, xq, radius)
-            j = int(0)
-            while wp.hash_grid_query_next(q, j):
-                if not accept(pf, a, j):
+    def neighbour_sum(nb: Neighbours, P: SphParams, pf: Any, i: int, xi: wp.vec3, radius: float, a: Any, acc: Any):
+        c = int(-1)
+        if nb.on != 0 and i >= 0 and radius <= nb.radius:
+            c = nb.count[i]
+        if c >= 0:
+            # the list row of centre i (module docstring): the query path's candidates, same order
+            base = i * nb.row_stride
+            for e in range(c):
+                code = nb.index[base + e * nb.slot_stride]
+                jn = code / IMAGE_CODE
+                xq, sh, needed = periodic_image(code - jn * IMAGE_CODE, xi, P)
+                if not accept(pf, a, jn):
                     continue
-                rij, r2, inside = pair(xq, pf.x[j], radius)
+                rij, r2, inside = pair(xq, pf.x[jn], radius)
                 if not inside:
                     continue
-                acc = term(P, pf, a, acc, j, rij, r2)
+                acc = term(P, pf, a, acc, jn, rij, r2)
+        else:
+            for k in range(P.n_images):
+                xq, sh, needed = periodic_image(k, xi, P)
+                if not needed:
+                    continue
+                q = wp.hash_grid_query(nb.grid, xq, radius)
+                j = int(0)
+                while wp.hash_grid_query_next(q, j):
+                    if not accept(pf, a, j):
+                        continue
+                    rij, r2, inside = pair(xq, pf.x[j], radius)
+                    if not inside:
+                        continue
+                    acc = term(P, pf, a, acc, j, rij, r2)
         return acc
 
     return neighbour_sum

@@ -46,7 +46,8 @@ import warp as wp
 from ..effects import Effect
 from ..solve.integrators import Extension
 from .kernels import SphParams, wendland_w
-from .neighbours import ShepardSums, active_fluid, make_neighbour_sum, neighbour_pair, particle_fields, wrap_periodic
+from .neighbours import (Neighbours, ShepardSums, active_fluid, make_neighbour_sum,
+                         neighbour_pair, particle_fields, wrap_periodic)
 
 #: Effect ``probes`` (measurement only: reads the state at t^n, writes nothing the flow sees); step hooks:
 #: ProbeSampler below.
@@ -95,14 +96,14 @@ _shepard_sums = make_neighbour_sum(shepard_pair, active_fluid, neighbour_pair)
 
 
 @wp.func
-def shepard_sums(grid: wp.uint64, P: SphParams, xp: wp.vec3, x: wp.array(dtype=wp.vec3),
+def shepard_sums(nb: Neighbours, P: SphParams, xp: wp.vec3, x: wp.array(dtype=wp.vec3),
                  v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float), p: wp.array(dtype=float),
                  mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32)):
     """(sum V_j W, sum p_j V_j W, sum v_j V_j W) over the active fluid particles within 2h of xp, periodic
     images included (V_j = m_j / rho_j [m^3], W [1/m^3]): the numerators and the denominator of the
     Shepard interpolant (module docstring)."""
     fields = ShepardFields(x=x, kind=kind, active=active, mass=mass, rho=rho, p=p, v=v)
-    s = _shepard_sums(grid, P, fields, xp, P.support, 0, ShepardSums())
+    s = _shepard_sums(nb, P, fields, -1, xp, P.support, 0, ShepardSums())
     return vec5(s.sw, s.sf, s.sv[0], s.sv[1], s.sv[2])
 
 
@@ -130,7 +131,7 @@ def probe_place(P: SphParams, t: wp.array(dtype=wp.float64), body: wp.array(dtyp
 
 
 @wp.kernel
-def probe_point(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+def probe_point(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                 rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
                 kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), quantity: wp.array(dtype=wp.int32),
                 xw: wp.array(dtype=wp.vec3), due: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32),
@@ -142,7 +143,7 @@ def probe_point(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp
     qk = quantity[i]
     if qk == Q_HEIGHT or due[i] == 0:
         return
-    s = shepard_sums(grid, P, xw[i], x, v, rho, p, mass, kind, active)
+    s = shepard_sums(nb, P, xw[i], x, v, rho, p, mass, kind, active)
     cov = s[0]
     val = wp.vec3(0.0, 0.0, 0.0)
     if cov >= DRY_COVERAGE:
@@ -157,7 +158,7 @@ def probe_point(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp
 
 
 @wp.kernel
-def probe_height_levels(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+def probe_height_levels(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                         rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
                         kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
                         quantity: wp.array(dtype=wp.int32), xw: wp.array(dtype=wp.vec3), due: wp.array(dtype=wp.int32),
@@ -173,7 +174,7 @@ def probe_height_levels(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3
     z = x0[2] + float(lev) * dz
     if lev > 0 and z > P.hi[2]:
         return
-    s = shepard_sums(grid, P, wp.vec3(x0[0], x0[1], z), x, v, rho, p, mass, kind, active)
+    s = shepard_sums(nb, P, wp.vec3(x0[0], x0[1], z), x, v, rho, p, mass, kind, active)
     if lev == 0:
         ring_coverage[i, count[i] % rows] = s[0]
     if s[0] >= SURFACE_COVERAGE:
@@ -279,7 +280,7 @@ class ProbeSampler(Extension):
         wp.launch(probe_place, dim=self.n, device=dev,
                   inputs=[m.params, st.t, self.body, self.pos_local, self._body_q(solver), self.interval, self.next_t],
                   outputs=[self.xw, self.due, self.level])
-        common = [solver.grid.id, m.params, x, v, rho, p, m.mass, m.kind, st.active, self.quantity, self.xw, self.due]
+        common = [solver.nb, m.params, x, v, rho, p, m.mass, m.kind, st.active, self.quantity, self.xw, self.due]
         if self.has_point:
             wp.launch(probe_point, dim=self.n, device=dev, inputs=common + [self.count, self.rows],
                       outputs=[self.ring_value, self.ring_coverage, self.ring_elevation])

@@ -24,7 +24,8 @@ import warp as wp
 
 from .kernels import FLUID, SphParams, mirror_height, mirror_ratio, morris_coefficient, pair_viscosity, wendland_f, \
     wendland_w
-from .neighbours import ShepardSums, active_any, active_fluid, make_neighbour_sum, neighbour_pair, particle_fields
+from .neighbours import (Neighbours, ShepardSums, active_any, active_fluid,
+                         make_neighbour_sum, neighbour_pair, particle_fields)
 
 N_SLOTS = 64
 Q_PAP = wp.constant(0)
@@ -112,7 +113,7 @@ _assemble_sums = make_neighbour_sum(assemble_pair, active_any)
 
 
 @wp.kernel
-def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+def assemble_viscous(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                      mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
                      mu: wp.array(dtype=float), v: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float), theta: float,
                      store: int, k_max: int, k_wall: int, cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
@@ -127,7 +128,7 @@ def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), 
     (lagged walls) or (1 + r_b) v_wall (implicit mirrored walls, then k_wall > 0 and the wall
     coefficients are stored in wcols/wvals so the operator can add sum_b c_ib s_b(u))."""
     tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = wp.hash_grid_point_id(nb.grid, tid)
     if not is_unknown(i, kind, active):
         count[i] = 0
         wall_diag[i] = 0.0
@@ -137,7 +138,7 @@ def assemble_viscous(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), 
     fields = ViscousFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=v, mu=mu)
     args = AssembleArgs(cols=cols, vals=vals, wcols=wcols, wvals=wvals, overflow=overflow, i=i, store=store,
                         k_max=k_max, k_wall=k_wall, tdt=theta * dt[0], rhoi=rho[i], mui=mu[i])
-    s = _assemble_sums(grid, P, fields, x[i], P.support, args, AssembleSums())
+    s = _assemble_sums(nb, P, fields, i, x[i], P.support, args, AssembleSums())
     count[i] = wp.min(s.n, k_max)
     if k_wall > 0:
         wcount[i] = wp.min(s.nw, k_wall)
@@ -189,7 +190,7 @@ _wall_mirror_sums = make_neighbour_sum(wall_mirror_pair, active_fluid, neighbour
 
 
 @wp.kernel
-def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
+def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
                          active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
                          wall_nd: wp.array(dtype=wp.vec4), noslip: int, k_b: int, bcols: wp.array(dtype=wp.int32),
                          bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
@@ -202,7 +203,7 @@ def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
     non-symmetric (BiCGSTAB). A dry wall particle (``wet`` 0: no fluid within the support, fluid.mark_wet
     of the same stage) takes the no-neighbour values directly: no entry, known_b = v_wall."""
     tid = wp.tid()
-    b = wp.hash_grid_point_id(grid, tid)
+    b = wp.hash_grid_point_id(nb.grid, tid)
     if kind[b] == FLUID:
         bcount[b] = 0
         return
@@ -212,7 +213,7 @@ def wall_mirror_assemble(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec
         return
     nd = wall_nd[b]
     args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, b=b, k_b=k_b, nd=nd)
-    s = _wall_mirror_sums(grid, P, WallMirrorFields(x=x, kind=kind, active=active), x[b], P.support, args,
+    s = _wall_mirror_sums(nb, P, WallMirrorFields(x=x, kind=kind, active=active), b, x[b], P.support, args,
                           ShepardSums())
     sw = s.sw
     n = wp.min(s.n, k_b)
@@ -306,21 +307,21 @@ _matrix_free_sum = make_neighbour_sum(matrix_free_pair, active_fluid)
 
 
 @wp.kernel
-def apply_matrix_free(grid: wp.uint64, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
+def apply_matrix_free(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                       mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
                       mu: wp.array(dtype=float), dt: wp.array(dtype=float), theta: float,
                       wall_diag: wp.array(dtype=float), u: wp.array(dtype=wp.vec3), w: wp.array(dtype=wp.vec3),
                       y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
     """y = A u with the coefficients recomputed in the neighbour loop (no stored rows; walls lagged)."""
     tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = wp.hash_grid_point_id(nb.grid, tid)
     if not is_unknown(i, kind, active):
         y[i] = wp.vec3(0.0, 0.0, 0.0)
         return
     ui = u[i]
     fields = ViscousFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=u, mu=mu)
     args = MatrixFreeArgs(tdt=theta * dt[0], rhoi=rho[i], mui=mu[i], ui=ui)
-    s = _matrix_free_sum(grid, P, fields, x[i], P.support, args, ui * (1.0 + wall_diag[i]))
+    s = _matrix_free_sum(nb, P, fields, i, x[i], P.support, args, ui * (1.0 + wall_diag[i]))
     yi = mass[i] * s
     y[i] = yi
     accumulate_apply(acc, i, w[i], yi)
