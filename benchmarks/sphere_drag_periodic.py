@@ -87,13 +87,14 @@ def main(argv=None):
 def pressure_share(sim, wp) -> float:
     """x-force of the pressure term alone on the body particles at the current state [N]."""
     from lavastruct.coupling import kernels as CK
+    from lavastruct.sph.neighbours import query_only
 
     st, m, cp = sim.state, sim.model, sim.coupling
     solver = next(iter(sim.solvers.values()))
     solver.grid.build(st.x, solver.cell)
     wp.launch(CK.body_loads, dim=cp.nbb, device=m.device,
-              inputs=[solver.grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, sim.work.mu,
-                      cp.start, 0],
+              inputs=[query_only(solver.grid, m.device), m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind,
+                      st.active, sim.work.mu, cp.start, 0],
               outputs=[cp.body_force])
     return float(cp.body_force.numpy().astype(np.float64).sum(0)[0])
 

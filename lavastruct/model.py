@@ -324,7 +324,7 @@ def device_bytes_per_particle(scene) -> float:
         per += 8 * k_max + 8 * max(k_w, 0) * 2 + 4 + 4  # cols/vals, wall and mirror ELL rows, their counts
         per += 24 + 4 + 4 + 12 + 4 + 48  # known, sb, count, wall_diag, wall_rhs, dinv, r, z, p, ap
         if implicit:
-            per += 72  # BiCGSTAB vectors
+            per += 72 + 4  # BiCGSTAB vectors; the wet wall rows (boundary rows only: an upper bound)
     elif s.scheme in ("semi_implicit", "auto"):
         per += 24
     return float(per)

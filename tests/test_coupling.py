@@ -152,6 +152,7 @@ def test_momentum_bookkeeping(scheme):
     (u^(n+1) of the fluid), exact up to the linear solver's residual."""
     from lavastruct.coupling import kernels as CK
     from lavastruct.sph import fluid as F
+    from lavastruct.sph.neighbours import query_only
 
     dp = 0.01
     L = 12 * dp
@@ -191,6 +192,7 @@ def test_momentum_bookkeeping(scheme):
     st = sim.state
     grid = solver.grid
     grid.build(st.x, solver.cell)
+    nb = query_only(grid, m.device)  # the grid just built, without the solver's (stage) list
     a = wp.zeros(m.n, dtype=wp.vec3, device=m.device)
     drho = wp.zeros(m.n, dtype=float, device=m.device)
     dtt = wp.zeros(4, dtype=float, device=m.device)
@@ -198,7 +200,7 @@ def test_momentum_bookkeeping(scheme):
     def fluid_force(active):
         rates = F.make_fluid_rates(True, int(m.params.diffusion), False, bool(m.dynamic_boundary))
         wp.launch(rates, dim=m.n, device=m.device,
-                  inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, active, sim.work.mu, m.v_wall,
+                  inputs=[nb, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, active, sim.work.mu, m.v_wall,
                           m.body_start, solver.wet], outputs=[a, drho, dtt])
         return (mass[:, None] * a.numpy()[:nf].astype(np.float64)).sum(0)
 
@@ -208,7 +210,7 @@ def test_momentum_bookkeeping(scheme):
     f_with = fluid_force(st.active)
     f_without = fluid_force(wp.array(off, dtype=wp.int32, device=m.device))
     wp.launch(CK.body_loads, dim=cp.nbb, device=m.device,
-              inputs=[grid.id, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, sim.work.mu, cp.start,
+              inputs=[nb, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, st.active, sim.work.mu, cp.start,
                       1],
               outputs=[cp.body_force])
     f_body = cp.body_force.numpy().astype(np.float64).sum(0)

@@ -299,10 +299,7 @@ class NewtonCoupling(Extension):
             implicit = 1 if getattr(lin, "implicit_walls", False) else 0
             known, sb = (lin.known, self._sb) if implicit else (w.vh, w.vh)
             if implicit:  # the mirrored wall velocity of the corrector solve, from u^(n+1)
-                from ..sph import viscous_implicit as VI
-
-                wp.launch(VI.wall_mirror_apply, dim=m.n, device=dev,
-                          inputs=[lin.bcols, lin.bvals, lin.bcount, lin.k_b, m.kind, so.v], outputs=[self._sb])
+                lin.mirror_apply(so.v, self._sb)
             wp.launch(K.body_viscous_implicit, dim=self.nbb, device=dev,
                       inputs=[solver.nb, m.params, w.xh, w.rhoh, m.mass, m.kind, solver.state_in.active, w.mu,
                               so.v, w.vh, implicit, known, sb, self.start],

@@ -78,6 +78,9 @@ class ViscousSolver:
         self.cols, self.vals = z(n * self.k_max, wp.int32), z(n * self.k_max, float)
         self.wcols, self.wvals, self.wcount = z(n * self.k_wall, wp.int32), z(n * self.k_wall, float), z(n, wp.int32)
         self.bcols, self.bvals, self.bcount = z(n * self.k_b, wp.int32), z(n * self.k_b, float), z(n, wp.int32)
+        #: int32 (n_boundary,) the wet wall rows of the last assembly, the first n_wet of them (implicit walls)
+        self.wet_rows = z(model.n_boundary if self.implicit_walls else 1, wp.int32)
+        self.n_wet = z(1, wp.int32)
         self.known = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.sb = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.count = wp.zeros(n, dtype=wp.int32, device=dev)
@@ -108,13 +111,18 @@ class ViscousSolver:
         self.history = wp.zeros((8 * model.scene.solver.sync_interval + 8, 2), dtype=wp.float64, device=dev)
         self._read = 0
 
+    def mirror_apply(self, u, sb):
+        """sb = s_b(u) = sum_f w_bf u_f of the wet wall particles (the implicit mirror of the last assembly)."""
+        m = self.model
+        wp.launch(K.wall_mirror_apply, dim=max(m.n_boundary, 1), device=m.device,
+                  inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, u], outputs=[sb])
+
     # -- one product y = A u, accumulating w . y and y . y ------------------------------------
     def _apply(self, nb, x, rho, mu, dt, theta, u, w, y):
         m = self.model
         if self.operator == "assembled":
             if self.implicit_walls:
-                wp.launch(K.wall_mirror_apply, dim=m.n, device=m.device,
-                          inputs=[self.bcols, self.bvals, self.bcount, self.k_b, m.kind, u], outputs=[self.sb])
+                self.mirror_apply(u, self.sb)
             wp.launch(K.apply_assembled, dim=self.n_rows, device=m.device,
                       inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount,
                               self.k_wall, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w],
@@ -138,10 +146,11 @@ class ViscousSolver:
         dev = m.device
         store = 1 if self.operator == "assembled" else 0
         if self.implicit_walls:
+            self.n_wet.zero_()
             wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev,
                       inputs=[nb, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
                               self.k_b], outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow,
-                                                  self.wet])
+                                                  self.wet, self.wet_rows, self.n_wet])
             v_known = self.known
         wp.launch(K.assemble_viscous, dim=m.n, device=dev,
                   inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,

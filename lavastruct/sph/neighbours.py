@@ -217,6 +217,17 @@ class Neighbours:
     on: int
 
 
+def query_only(grid, device) -> Neighbours:
+    """A Neighbours without a list (every sum queries ``grid``): for a pair kernel launched on a grid built
+    outside the solvers' stages (tests, diagnostics)."""
+    nb = Neighbours()
+    nb.grid = grid.id
+    nb.index = wp.zeros(1, dtype=wp.int32, device=device)
+    nb.count = wp.full(1, -1, dtype=wp.int32, device=device)
+    nb.row_stride, nb.slot_stride, nb.width, nb.radius, nb.on = 1, 1, 1, 0.0, 0
+    return nb
+
+
 @wp.func(inline=True)
 def list_row(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32), i: int,
              wet: wp.array(dtype=wp.int32), mark: int):

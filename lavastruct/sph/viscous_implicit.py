@@ -195,13 +195,16 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
                          wall_nd: wp.array(dtype=wp.vec4), noslip: int, k_b: int, bcols: wp.array(dtype=wp.int32),
                          bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
                          known: wp.array(dtype=wp.vec3), overflow: wp.array(dtype=wp.int32),
-                         wet: wp.array(dtype=wp.int32)):
+                         wet: wp.array(dtype=wp.int32), wet_rows: wp.array(dtype=wp.int32),
+                         n_wet: wp.array(dtype=wp.int32)):
     """Implicit no-slip walls: wall particle b's velocity is v_b = known_b - s_b(u) with
     s_b = sum_f w_bf u_f over fluid neighbours, w_bf = r_b W_bf / sum W, known_b = (1 + r_b) v_wall;
     r_b = 1 (Adami et al. 2012, eq. 23) or d_b / d~ capped at 4 (Morris et al. 1997, mirror),
     the same weights and ratio (kernels.mirror_ratio) as ``fluid.boundary_state``. Makes the operator
     non-symmetric (BiCGSTAB). A dry wall particle (``wet`` 0: no fluid within the support, fluid.mark_wet
-    of the same stage) takes the no-neighbour values directly: no entry, known_b = v_wall."""
+    of the same stage) takes the no-neighbour values directly: no entry, known_b = v_wall. The wet ones are
+    listed in wet_rows[:n_wet] (n_wet zeroed before; in the order the threads reach them), the rows
+    ``wall_mirror_apply`` computes: every wall particle within the support of a fluid particle is among them."""
     tid = wp.tid()
     b = wp.hash_grid_point_id(nb.grid, tid)
     if kind[b] == FLUID:
@@ -211,6 +214,7 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
         bcount[b] = 0
         known[b] = v_wall[b]
         return
+    wet_rows[wp.atomic_add(n_wet, 0, 1)] = b
     nd = wall_nd[b]
     args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, b=b, k_b=k_b, nd=nd)
     s = _wall_mirror_sums(nb, P, WallMirrorFields(x=x, kind=kind, active=active), b, x[b], P.support, args,
@@ -231,13 +235,16 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
 
 
 @wp.kernel
-def wall_mirror_apply(bcols: wp.array(dtype=wp.int32), bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
-                      k_b: int, kind: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3),
-                      sb: wp.array(dtype=wp.vec3)):
-    """s_b = sum_f w_bf u_f for every wall particle b."""
-    b = wp.tid()
-    if kind[b] == FLUID:
+def wall_mirror_apply(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=wp.int32),
+                      bcols: wp.array(dtype=wp.int32), bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
+                      k_b: int, u: wp.array(dtype=wp.vec3), sb: wp.array(dtype=wp.vec3)):
+    """s_b = sum_f w_bf u_f for the wet wall particles b = wet_rows[t], t < n_wet (wall_mirror_assemble), launched
+    over the boundary rows: the dry ones, which no fluid row reads, cost one comparison each. Each s_b is its own
+    sum, so the order of wet_rows changes nothing."""
+    t = wp.tid()
+    if t >= n_wet[0]:
         return
+    b = wet_rows[t]
     acc = wp.vec3(0.0, 0.0, 0.0)
     for e in range(bcount[b]):
         acc += bvals[b * k_b + e] * u[bcols[b * k_b + e]]
