@@ -11,7 +11,7 @@ to the run with the list off, for every kind of pair kernel the shipped scenes l
 * the dam break periodic in y: periodic images coded in the list entries, dynamic walls.
 
 A row longer than the list's width falls back to the query: with the width cut to 16 slots most fluid
-rows overflow and the run must still be bit-identical. The rows themselves are checked against a brute
+rows overflow and the run must still be bit-identical; so must a run with the rows in the CUDA layout. The rows themselves are checked against a brute
 force count of the pairs within the list radius, and the dry boundary must have no row (it does no
 neighbour work)."""
 
@@ -81,6 +81,20 @@ def test_rows_overflowing_the_width_take_the_query_path():
     sim.advance(STEPS)
     count = nb.count.numpy()[: sim.model.n_fluid]
     assert np.mean(count == -1) > 0.5, "most fluid rows should have overflowed"
+    ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "false")
+    ref.advance(STEPS)
+    _assert_identical(_arrays(sim), _arrays(ref))
+
+
+def test_cuda_layout_of_the_rows():
+    """The CUDA layout (slot stride N: entry e of row i at i + e N, so neighbouring threads read neighbouring
+    words) indexes the same rows: forced on the CPU, the run is bit-identical to the query path."""
+    sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "true")
+    nb = sim.solvers[sim.scheme].nb
+    assert (nb.row_stride, nb.slot_stride) == (nb.width, 1)  # the CPU's contiguous rows
+    nb.row_stride, nb.slot_stride = 1, sim.model.n
+    sim.advance(STEPS)
+    assert np.all(nb.count.numpy()[: sim.model.n_fluid] > 0)
     ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "false")
     ref.advance(STEPS)
     _assert_identical(_arrays(sim), _arrays(ref))
