@@ -199,18 +199,20 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
         grad = f * rij
         mj = pf.mass[j]
         rhoj = pf.rho[j]
+        inv_rhoj = 1.0 / rhoj  # the pair's one division by rho_j (volume m_j / rho_j and p_j / rho_j^2)
+        vol_j = mj * inv_rhoj
         vcj = pf.v[j]
         if kj != FLUID:
             vcj = pf.v_wall[j]
-        s.dr += a.rhoi * mj / rhoj * wp.dot(a.vci - vcj, grad)
+        s.dr += a.rhoi * vol_j * wp.dot(a.vci - vcj, grad)
         if a.ki == FLUID:
             if wp.static(diffusion != DIFFUSION_NONE):
                 if kj == FLUID:
                     d = rhoj - a.rhoi
                     if wp.static(diffusion == DIFFUSION_FOURTAKAS):
                         d -= P.rho0 * wp.dot(P.g_hydro, -rij) / (P.c0 * P.c0)
-                    s.dr += 2.0 * P.delta * P.h * P.c0 * d * (-f) * mj / rhoj
-            s.acc -= mj * (a.pterm_i + pf.p[j] / (rhoj * rhoj)) * grad
+                    s.dr += 2.0 * P.delta * P.h * P.c0 * d * (-f) * vol_j
+            s.acc -= mj * (a.pterm_i + pf.p[j] * inv_rhoj * inv_rhoj) * grad
             if wp.static(bool(viscosity)):
                 muj = a.mui
                 if kj == FLUID:

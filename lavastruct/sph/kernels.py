@@ -68,8 +68,8 @@ def wendland_alpha(h: float) -> float:
 
 @wp.func
 def wendland_w(r: float, h: float, alpha_d: float):
-    """W(r) = alpha_d (1 - q/2)^4 (2q + 1), q = r/h <= 2 [1/m^3]."""
-    q = r / h
+    """W(r) = alpha_d (1 - q/2)^4 (2q + 1), q = r/h <= 2 [1/m^3] (q by the reciprocal of h: see wendland_f)."""
+    q = r * (1.0 / h)
     if q >= 2.0:
         return 0.0
     t = 1.0 - 0.5 * q
@@ -78,12 +78,15 @@ def wendland_w(r: float, h: float, alpha_d: float):
 
 @wp.func
 def wendland_f(r: float, h: float, alpha_d: float):
-    """F(r) = (1/r) dW/dr = -5 alpha_d (1 - q/2)^3 / h^2 [1/m^5], so grad_i W_ij = F r_ij."""
-    q = r / h
+    """F(r) = (1/r) dW/dr = -5 alpha_d (1 - q/2)^3 / h^2 [1/m^5], so grad_i W_ij = F r_ij.
+
+    Written with the reciprocals 1/h and -5 alpha_d / h^2, which depend on h only: inlined into a neighbour
+    loop they are computed once per particle, not once per pair (two divisions fewer per pair)."""
+    q = r * (1.0 / h)
     if q >= 2.0:
         return 0.0
     t = 1.0 - 0.5 * q
-    return -5.0 * alpha_d * t * t * t / (h * h)
+    return (-5.0 * alpha_d / (h * h)) * (t * t * t)
 
 
 @wp.func
