@@ -8,8 +8,9 @@
 # the lava at the cap (issue 12), coupled = wall_impact free / fixed / adaptive dt (issue 12), profile = per-kernel
 # GPU time (issue 12), issue12 = wall + coupled + profile, issue15 = before/after of a change on the crucible at
 # the cap and on wall_impact (a baseline source tree in $BASE_TREE, default .base: `git archive REV | tar x -C .base`
-# and `echo REV > .base/COMMIT`, carried with the call), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028
-# (MIPPS, ms/step vs particles; issue 12). A short call:
+# and `echo REV > .base/COMMIT`, carried with the call; with a .mid tree too, "after" is .mid and "now" this tree,
+# with and without its neighbour list), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028 with and without
+# the neighbour list (MIPPS, ms/step vs particles; issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -56,12 +57,12 @@ if [ "$part" = issue15 ] || [ "$part" = issue15+coupled ]; then
   # With $MID_TREE (default .mid if present: the commit that resolved the change), "after" is that tree and
   # "now" this one (later work on top), all in the same call.
   base=${BASE_TREE:-.base}; mid=${MID_TREE:-.mid}; after=(); now=""
-  # now_*: this tree, with its neighbour list (default) and without (solver.neighbour_list = false)
+  # now_*: this tree with its default neighbour list (auto: on semi-implicit, off explicit) and the other choice
   if [ -d "$mid" ]; then
     after=(--tree "$mid")
-    now_si="--variant now_si=semi_implicit --variant now_si_nolist=semi_implicit --set solver.neighbour_list=false"
-    now_ex="--variant now_ex=explicit --variant now_ex_nolist=explicit --set solver.neighbour_list=false"
-    now_wall="--variant now=explicit --variant now_nolist=explicit --set solver.neighbour_list=false"
+    now_si='--variant now_si=semi_implicit --variant now_si_nolist=semi_implicit --set solver.neighbour_list="off"'
+    now_ex='--variant now_ex=explicit --variant now_ex_list=explicit --set solver.neighbour_list="on"'
+    now_wall='--variant now=explicit --variant now_list=explicit --set solver.neighbour_list="on"'
   else now_si=""; now_ex=""; now_wall=""; fi
   timeout ${I15_CAP_TIMEOUT:-400} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
     --set fluid.0.temperature=1100 --steps ${I15_CAP_STEPS:-60} --warmup 3 --timeout 120 \
@@ -79,7 +80,8 @@ if [ "$part" = scale ]; then
   for dp in ${SCALE_DP:-0.008 0.004 0.0028}; do
     timeout ${SCALE_TIMEOUT:-170} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp $dp \
       --set fluid.0.temperature=1100 --steps ${SCALE_STEPS:-100} --warmup 3 --variant explicit \
-      --out "$OUT/run_crucible_scale_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -3
+      --variant explicit_list=explicit --set 'solver.neighbour_list="on"' \
+      --out "$OUT/run_crucible_scale_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -4
   done
 fi
 if [ "$part" = lava ] || [ "$part" = all ]; then

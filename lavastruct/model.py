@@ -285,7 +285,7 @@ def lattice_points(scene) -> int:
 
 def device_bytes_per_particle(scene) -> float:
     """Bytes of Warp arrays per particle for this scene's effects (model, state, solvers, extensions)."""
-    from .effects import plan_effects
+    from .effects import plan_effects, uses_neighbour_list
 
     plan = plan_effects(scene)
     s = scene.solver
@@ -293,7 +293,7 @@ def device_bytes_per_particle(scene) -> float:
     # rhoh, ph, a, drho, mu (52); each solver's wet mask (4)
     n_solvers = 2 if s.scheme == "auto" else 1
     per = 36 + 2 * 36 + 52 + 4 * n_solvers
-    if s.neighbour_list:
+    if uses_neighbour_list(scene):
         from .solve.linear import neighbour_slots
 
         per += n_solvers * (4 * neighbour_slots(s.h_factor) + 4)  # each solver's list rows and counts

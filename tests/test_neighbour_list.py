@@ -2,7 +2,8 @@
 queried once per particle and stage and every pair kernel reads the list row of its centre. A row keeps
 the query's candidates within the support in the query's order, so each sum folds the same pairs in the
 same order: on the CPU (one thread, deterministic sums) every array after 20 steps must be bit-identical
-to the run with the list off, for every kind of pair kernel the shipped scenes launch:
+to the run with the list off (solver.neighbour_list = "on" / "off"), for every kind of pair kernel the shipped
+scenes launch:
 
 * the semi-implicit viscous dam break: assembled operator, implicit wall mirror, dummy walls;
 * a wall of Newton tiles: body loads and the boundary state of body particles;
@@ -11,9 +12,9 @@ to the run with the list off, for every kind of pair kernel the shipped scenes l
 * the dam break periodic in y: periodic images coded in the list entries, dynamic walls.
 
 A row longer than the list's width falls back to the query: with the width cut to 16 slots most fluid
-rows overflow and the run must still be bit-identical; so must a run with the rows in the CUDA layout. The rows themselves are checked against a brute
-force count of the pairs within the list radius, and the dry boundary must have no row (it does no
-neighbour work)."""
+rows overflow and the run must still be bit-identical; so must a run with the rows in the CUDA layout.
+The rows themselves are checked against a brute force count of the pairs within the list radius, and
+the dry boundary must have no row (it does no neighbour work)."""
 
 from pathlib import Path
 
@@ -34,7 +35,7 @@ STEPS = 20
 
 
 def _sim(scene_name, overrides, on):
-    scene = load_scene(ROOT / "scenarios" / f"{scene_name}.toml", overrides + [f"solver.neighbour_list={on}"])
+    scene = load_scene(ROOT / "scenarios" / f"{scene_name}.toml", overrides + [f'solver.neighbour_list="{on}"'])
     return Simulation(scene, DEVICE)
 
 
@@ -59,11 +60,11 @@ def _assert_identical(a, b):
 def test_list_changes_nothing(case):
     scene_name, overrides = CASES[case]
     runs = {}
-    for on in ("true", "false"):
+    for on in ("on", "off"):
         sim = _sim(scene_name, overrides, on)
         sim.advance(STEPS)
         runs[on] = _arrays(sim)
-        if on == "true":
+        if on == "on":
             nb = sim.solvers[sim.scheme].nb
             assert nb.on == 1
             if case == "dam_break_periodic":
@@ -71,17 +72,17 @@ def test_list_changes_nothing(case):
                 assert sim.model.params.n_images > 1
                 codes = nb.index.numpy() % 32
                 assert np.any((codes != 0) & (codes != 13))
-    _assert_identical(runs["true"], runs["false"])
+    _assert_identical(runs["on"], runs["off"])
 
 
 def test_rows_overflowing_the_width_take_the_query_path():
-    sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "true")
+    sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "on")
     nb = sim.solvers[sim.scheme].nb
     nb.width = 16  # a row (about 70 neighbours in the bulk) longer than 16 slots queries the grid instead
     sim.advance(STEPS)
     count = nb.count.numpy()[: sim.model.n_fluid]
     assert np.mean(count == -1) > 0.5, "most fluid rows should have overflowed"
-    ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "false")
+    ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "off")
     ref.advance(STEPS)
     _assert_identical(_arrays(sim), _arrays(ref))
 
@@ -89,13 +90,13 @@ def test_rows_overflowing_the_width_take_the_query_path():
 def test_cuda_layout_of_the_rows():
     """The CUDA layout (slot stride N: entry e of row i at i + e N, so neighbouring threads read neighbouring
     words) indexes the same rows: forced on the CPU, the run is bit-identical to the query path."""
-    sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "true")
+    sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "on")
     nb = sim.solvers[sim.scheme].nb
     assert (nb.row_stride, nb.slot_stride) == (nb.width, 1)  # the CPU's contiguous rows
     nb.row_stride, nb.slot_stride = 1, sim.model.n
     sim.advance(STEPS)
     assert np.all(nb.count.numpy()[: sim.model.n_fluid] > 0)
-    ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "false")
+    ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "off")
     ref.advance(STEPS)
     _assert_identical(_arrays(sim), _arrays(ref))
 
@@ -104,7 +105,7 @@ def test_rows_are_the_pairs_within_the_radius():
     """After a step, row i of every active fluid particle and of every wet wall particle holds exactly the
     j with |x_i - x_j| < radius at the stage the list was built on (the predictor's x*), each once; a dry
     wall particle has no row (count -1)."""
-    sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "true")
+    sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "on")
     sim.advance(3)
     solver = sim.solvers[sim.scheme]
     nb, m = solver.nb, sim.model

@@ -122,9 +122,13 @@ class SolverConfig:
     skip_dry_boundary: bool = param(True, doc="boundary particles with no fluid within the kernel support skip "
                                               "their neighbour loops (same results; false: every boundary "
                                               "particle runs them, for comparison)")
-    neighbour_list: bool = param(True, doc="query the hash grid once per particle and stage and let every "
-                                           "neighbour pass of the stage read that list (same results, the same "
-                                           "pairs in the same order; false: every pass queries the grid)")
+    neighbour_list: str = param("auto", choices=("auto", "on", "off"),
+                                doc="query the hash grid once per particle and stage and let every neighbour pass "
+                                    "of the stage read that list (same results: the same pairs in the same order); "
+                                    "off: every pass queries the grid; auto: on where a stage has more than two "
+                                    "neighbour passes (the semi-implicit viscous operator, heat transfer, a yield "
+                                    "stress), off for the explicit step of an isothermal Newtonian fluid, whose "
+                                    "two passes did not pay for the list on the CPU")
     cfl: CflConfig = section(CflConfig)
     linear: LinearSolverConfig = section(LinearSolverConfig)
 
