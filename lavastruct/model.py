@@ -252,9 +252,27 @@ HOST_PER_LATTICE_POINT_PER_SOLID = 55  # per [[boundary]] and per [[body]] (a di
 #: host bytes per particle of the built particle set (float64 numpy arrays of build_particles and the
 #: float32 copies handed to Warp)
 HOST_PER_PARTICLE = 260
-#: the neighbour hash grid of each solver: wp.HashGrid(128, 128, 128) cell tables plus per-point keys
-GRID_FIXED = 2 * 4 * 128**3
+#: the neighbour hash grid of each solver: wp.HashGrid(*hash_grid_dims(scene)) cell tables (two int32 per cell)
+#: plus per-point keys
+GRID_PER_CELL = 2 * 4
 GRID_PER_POINT = 16
+#: cells of a hash grid along an axis at most (Warp's usual 128^3 table; a larger domain wraps its cells onto it)
+GRID_MAX_DIM = 128
+GRID_MIN_DIM = 8
+
+
+def hash_grid_dims(scene) -> tuple[int, int, int]:
+    """Cells of the solvers' hash grid along x, y, z: the domain plus the boundary layers and one support each
+    side, in cells of the support 2h, at most GRID_MAX_DIM (beyond, cells share a slot of the table). A table no
+    larger than the domain needs: building a grid clears its table, which on the CPU cost 2 ms a build at
+    128^3 (16.8 MB) while a 13k-particle crucible needs 21 x 29 x 16 cells. At least GRID_MIN_DIM: a query box
+    (radius up to the list's 1.0001 x 2h, so at most 4 cells along an axis) must never meet one slot twice,
+    which would list a candidate twice."""
+    s, d = scene.solver, scene.domain
+    support = 2.0 * s.h_factor * s.dp
+    margin = s.boundary_layers * s.dp + support
+    return tuple(int(min(GRID_MAX_DIM, max(GRID_MIN_DIM, math.ceil((d.hi[k] - d.lo[k] + 2 * margin) / support) + 1)))
+                 for k in range(3))
 #: Newton (scenes with bodies): collision pipeline buffers and the per-body model arrays (measured)
 NEWTON_FIXED = 480_000
 NEWTON_PER_BODY = 4_000
@@ -366,7 +384,7 @@ def estimate_memory(scene, n: int | None = None) -> dict:
         # model and collision pipeline (contact buffers of a fixed size: ~0.5 MB measured)
         dev_arrays += 44 * (body_particles_estimate(scene) if nbb is None else nbb)
         dev_arrays += NEWTON_FIXED + NEWTON_PER_BODY * len(scene.body)
-    dev_grid = n_solvers * (GRID_FIXED + GRID_PER_POINT * particles)
+    dev_grid = n_solvers * (GRID_PER_CELL * math.prod(hash_grid_dims(scene)) + GRID_PER_POINT * particles)
     host_particles = particles * HOST_PER_PARTICLE
     return dict(lattice_points=lat, particles=particles, particles_exact=n is not None,
                 host_build=int(host_build), host_particles=int(host_particles), device_arrays=dev_arrays,

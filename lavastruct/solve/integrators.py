@@ -25,6 +25,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..effects import boundary_pass, skips_dry_boundary, uses_neighbour_list
+from ..model import hash_grid_dims
 from ..sph import fluid as F
 from ..sph import neighbours as N
 from . import initial_guess as G
@@ -92,7 +93,7 @@ class _Base:
         self.extensions = list(extensions)
         s = model.scene.solver
         self.cfl = s.cfl
-        self.grid = wp.HashGrid(128, 128, 128, device=model.device)
+        self.grid = wp.HashGrid(*hash_grid_dims(model.scene), device=model.device)
         # hash cell width 2h: 1.6x faster than h on an H100 (shared/notes/gpu-floor.md), and
         # faster on the CPU too (measured 14 vs 19 ms for a rates pass of a 1.3k-particle channel)
         self.cell = model.support
