@@ -269,20 +269,24 @@ def boundary_pass(scene) -> bool:
     return s.boundary_model == "dummy" or s.noslip != "none" or bool(getattr(scene, "body", None))
 
 
-def uses_neighbour_list(scene) -> bool:
-    """The stage's neighbour list is built and read (solver.neighbour_list; sph/neighbours.py). "auto": on when a
-    stage makes more than two neighbour passes besides the list's own (boundary_state and fluid_rates): the
-    semi-implicit viscous operator (assembly, wall mirror, matrix-free products), heat transfer (conduction, wall
-    temperature, surface cooling) or a yield stress (strain rate). Measured on the CPU (benchmarks/RESULTS.md):
-    the viscous dam break 1.22x faster with the list, the explicit dam break 5-8% slower."""
+def uses_neighbour_list(scene, scheme: str | None = None) -> bool:
+    """The stage's neighbour list is built and read by the solver of ``scheme`` ("explicit", "semi_implicit"; None:
+    by any solver of the scene) (solver.neighbour_list; sph/neighbours.py). "auto": on when a stage makes more
+    than two neighbour passes besides the list's own (boundary_state and fluid_rates): the semi-implicit viscous
+    operator (assembly, wall mirror, matrix-free products), heat transfer (conduction, wall temperature, surface
+    cooling) or a yield stress (strain rate). Measured on the CPU (benchmarks/RESULTS.md): the viscous dam break
+    1.22x faster with the list, the explicit dam break 5-8% slower. (A run too large for the list's one array
+    queries the grid instead: solve/integrators.py make_neighbours.)"""
     mode = scene.solver.neighbour_list
     if mode != "auto":
         return mode == "on"
     heat = getattr(scene, "heat", None)
     visc = scene.material.viscosity
-    return (scene.solver.scheme in ("semi_implicit", "auto")
-            or (heat is not None and (heat.conduction != "none" or heat.cooling != "none"))
-            or getattr(visc, "yield_law", "none") != "none")
+    if (heat is not None and (heat.conduction != "none" or heat.cooling != "none")) or \
+            getattr(visc, "yield_law", "none") != "none":
+        return True
+    schemes = _schemes(scene) if scheme is None else (scheme,)
+    return "semi_implicit" in schemes
 
 
 def _mark_wet(scene) -> tuple[str, ...]:

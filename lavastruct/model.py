@@ -311,10 +311,13 @@ def device_bytes_per_particle(scene) -> float:
     # rhoh, ph, a, drho, mu (52); each solver's wet mask (4)
     n_solvers = 2 if s.scheme == "auto" else 1
     per = 36 + 2 * 36 + 52 + 4 * n_solvers
-    if uses_neighbour_list(scene):
+    lists = sum(uses_neighbour_list(scene, k) for k in (("explicit", "semi_implicit") if s.scheme == "auto"
+                                                        else (s.scheme,)))
+    if lists:
         from .solve.linear import neighbour_slots
 
-        per += n_solvers * (4 * neighbour_slots(s.h_factor) + 4)  # each solver's list rows and counts
+        # the list rows and counts of each solver that uses them (a run over 2^31 entries has none: an upper bound)
+        per += lists * (4 * neighbour_slots(s.h_factor) + 4)
     size = {"vec3": 12, "float32": 4, "int32": 4}
     state_names = {"x", "v", "rho", "p", "a", "drho", "mu", "active", "mass", "kind", "v_wall"}
     for spec in plan.fields:

@@ -128,3 +128,38 @@ def test_rows_are_the_pairs_within_the_radius():
         j = e // 32
         assert len(set(j)) == len(j), "a neighbour listed twice"
         assert sure_in <= set(j) <= maybe
+
+
+def test_auto_builds_the_list_where_it_pays():
+    """solver.neighbour_list = "auto": the semi-implicit solver (viscous operator passes) and a scene with heat
+    transfer or a yield stress build the list; the explicit step of an isothermal Newtonian fluid, where it cost
+    5-8% on the CPU (benchmarks/RESULTS.md), does not, and in a scheme = "auto" scene only its semi-implicit
+    solver does."""
+    def lists(scene_name, overrides):
+        sim = _sim(scene_name, overrides, "auto")
+        return {k: s.nb.on for k, s in sim.solvers.items()}
+
+    assert lists("dam_break", []) == {"explicit": 0}
+    assert lists("dam_break_viscous", ["solver.dp=0.04"]) == {"semi_implicit": 1}
+    assert lists("dam_break_viscous", ["solver.dp=0.04", 'solver.scheme="auto"']) == {"explicit": 0,
+                                                                                      "semi_implicit": 1}
+    assert lists("crucible_incline", ["solver.dp=0.04", 'solver.scheme="explicit"']) == {"explicit": 1}
+
+
+def test_a_run_too_large_for_one_list_array_queries_the_grid():
+    """N * width above 2^31 - 1 entries cannot be one Warp array (16.7M particles at h = 1.3 dp, width 128): the
+    solver then queries the grid (nb.on = 0) instead of failing to build; just below it the list is allocated."""
+    from types import SimpleNamespace
+
+    from lavastruct.solve.integrators import LIST_MAX_ENTRIES, make_neighbours
+    from lavastruct.solve.linear import neighbour_slots
+
+    width = neighbour_slots(1.3)
+    scene = SimpleNamespace(solver=SimpleNamespace(neighbour_list="on"))
+    big = SimpleNamespace(scene=scene, n=LIST_MAX_ENTRIES // width + 1, h=1.3e-3, dp=1e-3, support=2.6e-3,
+                          device="cpu")
+    nb = make_neighbours(big, SimpleNamespace(id=0), "explicit")
+    assert nb.on == 0 and nb.index.shape == (1,)
+    small = SimpleNamespace(scene=scene, n=1000, h=1.3e-3, dp=1e-3, support=2.6e-3, device="cpu")
+    nb = make_neighbours(small, SimpleNamespace(id=0), "explicit")
+    assert nb.on == 1 and nb.index.shape == (1000 * width,)

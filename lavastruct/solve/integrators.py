@@ -22,6 +22,8 @@ Densities follow the continuity equation with the same predictor-corrector in bo
 
 from __future__ import annotations
 
+import logging
+
 import warp as wp
 
 from ..effects import boundary_pass, skips_dry_boundary, uses_neighbour_list
@@ -30,6 +32,8 @@ from ..sph import fluid as F
 from ..sph import neighbours as N
 from . import initial_guess as G
 from .linear import ViscousSolver, neighbour_slots
+
+log = logging.getLogger("lavastruct")
 
 
 class Extension:
@@ -65,17 +69,28 @@ class Extension:
 WET_REACH = 1.0 + 1e-4
 
 
-def make_neighbours(model, grid) -> N.Neighbours:
-    """The Neighbours of a solver: its HashGrid and, with solver.neighbour_list, the list arrays, allocated once:
-    index int32 (N * width,) (width = neighbour_slots: 1.5 x the lattice points in the support, a multiple of 8;
-    a longer row falls back to the grid query) and count int32 (N,). Rows are contiguous on the CPU and
-    interleaved on CUDA (slot stride N: neighbouring threads read neighbouring words)."""
+#: entries of one Warp array at most (its shape is limited to 2^31 - 1 elements)
+LIST_MAX_ENTRIES = 2**31 - 1
+
+
+def make_neighbours(model, grid, scheme: str) -> N.Neighbours:
+    """The Neighbours of the solver of ``scheme``: its HashGrid and, where it uses the list (effects.py
+    uses_neighbour_list), the list arrays, allocated once: index int32 (N * width,) (width = neighbour_slots: 1.5 x
+    the lattice points in the support, a multiple of 8; a longer row falls back to the grid query) and count int32
+    (N,). Rows are contiguous on the CPU and interleaved on CUDA (slot stride N: neighbouring threads read
+    neighbouring words). A run whose N * width exceeds one Warp array (16.7M particles at h = 1.3 dp) queries the
+    grid instead, and says so in the log."""
     nb = N.Neighbours()
     nb.grid = grid.id
     nb.radius = WET_REACH * model.support
-    on = uses_neighbour_list(model.scene) and model.n > 0
+    width = neighbour_slots(model.h / model.dp)
+    on = uses_neighbour_list(model.scene, scheme) and model.n > 0
+    if on and model.n * width > LIST_MAX_ENTRIES:
+        log.info("solver.neighbour_list: %d particles x %d slots exceed one array (%d entries); the %s solver "
+                 "queries the hash grid in every pass", model.n, width, LIST_MAX_ENTRIES, scheme)
+        on = False
     nb.on = 1 if on else 0
-    width = neighbour_slots(model.h / model.dp) if on else 1
+    width = width if on else 1
     nb.width = width
     nb.index = wp.zeros(model.n * width if on else 1, dtype=wp.int32, device=model.device)
     nb.count = wp.full(model.n if on else 1, -1, dtype=wp.int32, device=model.device)
@@ -108,7 +123,7 @@ class _Base:
         self.wet = wp.ones(model.n, dtype=wp.int32, device=model.device)
         #: the stage's neighbour search, passed to every pair kernel: the grid and (solver.neighbour_list) the
         #: list built from it each stage (sph/neighbours.py Neighbours)
-        self.nb = make_neighbours(model, self.grid)
+        self.nb = make_neighbours(model, self.grid, self.name)
         #: the States of the step being launched (set by step(); read by the effects' hooks)
         self.state_in = self.state_out = None
         #: [s] the host dt of the step being launched, None when adaptive (the body coupling steps Newton with it)
