@@ -322,6 +322,15 @@ def make_neighbour_sum(term, accept, pair=interaction_pair):
     (term, accept, pair)."""
 
     @wp.func(inline=True)
+    def fold(P: SphParams, pf: Any, a: Any, acc: Any, j: int, xq: wp.vec3, radius: float):
+        """acc with candidate j of query point xq folded in, if the filter takes it and it passes the pair test."""
+        if accept(pf, a, j):
+            rij, r2, inside = pair(xq, pf.x[j], radius)
+            if inside:
+                acc = term(P, pf, a, acc, j, rij, r2)
+        return acc
+
+    @wp.func(inline=True)
     def neighbour_sum(nb: Neighbours, P: SphParams, pf: Any, i: int, xi: wp.vec3, radius: float, a: Any, acc: Any):
         c = int(-1)
         if nb.on != 0 and i >= 0 and radius <= nb.radius:
@@ -333,12 +342,7 @@ def make_neighbour_sum(term, accept, pair=interaction_pair):
                 code = nb.index[base + e * nb.slot_stride]
                 jn = code / IMAGE_CODE
                 xq, sh, needed = periodic_image(code - jn * IMAGE_CODE, xi, P)
-                if not accept(pf, a, jn):
-                    continue
-                rij, r2, inside = pair(xq, pf.x[jn], radius)
-                if not inside:
-                    continue
-                acc = term(P, pf, a, acc, jn, rij, r2)
+                acc = fold(P, pf, a, acc, jn, xq, radius)
         else:
             for k in range(P.n_images):
                 xq, sh, needed = periodic_image(k, xi, P)
@@ -347,12 +351,7 @@ def make_neighbour_sum(term, accept, pair=interaction_pair):
                 q = wp.hash_grid_query(nb.grid, xq, radius)
                 j = int(0)
                 while wp.hash_grid_query_next(q, j):
-                    if not accept(pf, a, j):
-                        continue
-                    rij, r2, inside = pair(xq, pf.x[j], radius)
-                    if not inside:
-                        continue
-                    acc = term(P, pf, a, acc, j, rij, r2)
+                    acc = fold(P, pf, a, acc, j, xq, radius)
         return acc
 
     return neighbour_sum
