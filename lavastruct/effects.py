@@ -258,7 +258,8 @@ def _has_boundary(scene) -> bool:
 
 
 def skips_dry_boundary(scene) -> bool:
-    """Dry boundary particles skip their neighbour loops (mark_wet each stage; solve/integrators.py)."""
+    """Dry boundary particles skip their neighbour loops (the wet mask of each stage: mark_wet, or the neighbour
+    list's fluid pass; solve/integrators.py)."""
     return bool(scene.solver.skip_dry_boundary) and _has_boundary(scene)
 
 

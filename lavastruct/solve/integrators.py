@@ -117,7 +117,8 @@ class _Base:
         # bodies always need the pass: their particles take the dummy pressure (fluid.boundary_state)
         self.boundary_pass = boundary_pass(model.scene)
         self.use_thermal = 1 if any(e.uses_thermal_dt for e in self.extensions) else 0
-        # wet int32 (N,): 1 for a boundary particle with fluid within the support (fluid.mark_wet, every stage);
+        # wet int32 (N,): 1 for a boundary particle with fluid within the support (every stage: fluid.mark_wet, or
+        # the neighbour list's fluid pass);
         # with solver.skip_dry_boundary = false every particle stays wet (no skipping)
         self.skip_dry = skips_dry_boundary(model.scene)
         self.wet = wp.ones(model.n, dtype=wp.int32, device=model.device)

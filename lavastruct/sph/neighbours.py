@@ -35,7 +35,7 @@ the query's candidates, so it folds the same pairs in the same order: the result
 query path (tests/test_neighbour_list.py). A centre without a row (count -1: a dry wall particle, a row
 longer than the list's width, a sum whose radius exceeds the list's, a point that is not a particle such
 as a probe: i = -1) takes the query path. On the CPU a row is contiguous (row stride = width); on CUDA the
-slots are (slot stride = N) so that neighbouring threads read neighbouring words.
+slots are interleaved (slot stride = N) so that neighbouring rows share cache lines.
 
 Before this module the first kind tested ``r2 >= sup2 or r2 == 0`` and the second ``r >= support``
 on r = |r_ij|; both are the rule above (the second now tests r^2, identical except where sqrt

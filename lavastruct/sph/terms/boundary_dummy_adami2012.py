@@ -6,7 +6,7 @@ pressure of wall particle w is extrapolated from its fluid neighbours f (Shepard
 
 Implemented by the boundary pass ``boundary_state`` (lavastruct/sph/fluid.py:make_boundary_state with
 dummy_pressure = True; rule effects.py:boundary_pass), rho_w by lavastruct/sph/kernels.py:tait_density;
-``mark_wet`` as for dynamic boundaries with ``solver.skip_dry_boundary``.
+the wet mask (``mark_wet`` or the neighbour list) as for dynamic boundaries with ``solver.skip_dry_boundary``.
 """
 
 from __future__ import annotations

@@ -6,8 +6,9 @@ obey the fluid's continuity equation and equation of state, at their prescribed 
 (fluid neighbours only; walls push, never pull). Implemented by the fused rates kernel ``fluid_rates``
 (lavastruct/sph/fluid.py:make_fluid_rates with dynamic_boundary = True) and
 lavastruct/sph/fluid.py:advance_density (the clamp at rho0); with ``solver.skip_dry_boundary`` the
-kernel ``mark_wet`` (sph/fluid.py) marks the wall particles that have fluid within the support, and
-the dry ones skip their neighbour loop.
+kernel ``mark_wet`` (sph/fluid.py), or the fluid pass of the neighbour list (sph/neighbours.py) where the
+scene uses it, marks the wall particles that have fluid within the support, and the dry ones skip their
+neighbour loop.
 """
 
 from __future__ import annotations
