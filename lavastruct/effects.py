@@ -291,8 +291,10 @@ def uses_neighbour_list(scene, scheme: str | None = None) -> bool:
 
 
 def _mark_wet(scene) -> tuple[str, ...]:
-    """mark_wet runs when dry boundary particles are skipped and no neighbour list marks them."""
-    return ("mark_wet",) if skips_dry_boundary(scene) and not uses_neighbour_list(scene) else ()
+    """mark_wet runs when dry boundary particles are skipped and a solver has no neighbour list to mark them
+    (in a scheme = "auto" scene the explicit solver may have none while the semi-implicit one has)."""
+    listless = any(not uses_neighbour_list(scene, k) for k in _schemes(scene))
+    return ("mark_wet",) if skips_dry_boundary(scene) and listless else ()
 
 
 def implicit_walls(scene) -> bool:

@@ -146,6 +146,22 @@ def test_auto_builds_the_list_where_it_pays():
     assert lists("crucible_incline", ["solver.dp=0.04", 'solver.scheme="explicit"']) == {"explicit": 1}
 
 
+def test_auto_scheme_declares_what_each_solver_launches():
+    """In a scheme = "auto" scene the semi-implicit solver builds the list and the explicit one marks the wet
+    boundary with mark_wet: running a step with each, every kernel launched is one the effect plan declares
+    (what `lavastruct validate` prints; tests/test_composed_step.py checks the shipped scenes)."""
+    from test_composed_step import launched, matches
+
+    sim = _sim("dam_break_viscous", ["solver.dp=0.04", 'solver.scheme="auto"'], "auto")
+    got = set()
+    for scheme in ("explicit", "semi_implicit"):
+        sim.scheme = scheme
+        got |= launched(sim, 1)
+    assert {"mark_wet", "neighbour_list", "neighbour_list_solid"} <= got
+    declared = sim.model.plan.kernels
+    assert not [n for n in got if not matches(n, declared)]
+
+
 def test_a_run_too_large_for_one_list_array_queries_the_grid():
     """N * width above 2^31 - 1 entries cannot be one Warp array (16.7M particles at h = 1.3 dp, width 128): the
     solver then queries the grid (nb.on = 0) instead of failing to build; just below it the list is allocated."""
