@@ -305,16 +305,31 @@ def predictor(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3
     system in the semi-implicit scheme), rho* = rho + drho dt/2, p* = p(rho*)."""
     i = wp.tid()
     hdt = 0.5 * dt[0]
-    if kind[i] == FLUID and active[i] != 0:
-        xh[i] = x[i] + v[i] * hdt
-        vh[i] = v[i] + a[i] * hdt
+    store_stage(i, kind[i] == FLUID and active[i] != 0, x[i] + v[i] * hdt, v[i] + a[i] * hdt, hdt, P, x, v, rho,
+                drho, kind, dynamic_boundary, xh, vh, rhoh, ph)
+
+
+@wp.func
+def store_stage(i: int, moving: bool, xn: wp.vec3, vn: wp.vec3, h: float, P: SphParams, x: wp.array(dtype=wp.vec3),
+                v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float), drho: wp.array(dtype=float),
+                kind: wp.array(dtype=wp.int32), dynamic_boundary: int, x_out: wp.array(dtype=wp.vec3),
+                v_out: wp.array(dtype=wp.vec3), rho_out: wp.array(dtype=float), p_out: wp.array(dtype=float)):
+    """Row i of an advanced stage (the predictor's n*, a State's n+1): (xn, vn) for a moving particle (active
+    fluid), else x, v copied; rho + drho h and its pressure where the density is advanced (fluid, dynamic
+    boundaries; returns 1), else rho copied and p_out left to the caller (returns 0)."""
+    if moving:
+        x_out[i] = xn
+        v_out[i] = vn
     else:
-        xh[i] = x[i]
-        vh[i] = v[i]
+        x_out[i] = x[i]
+        v_out[i] = v[i]
+    advanced = int(0)
     if kind[i] == FLUID or dynamic_boundary != 0:
-        advance_density(i, hdt, rho, drho, kind, P, rhoh, ph)
+        advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
+        advanced = 1
     else:
-        rhoh[i] = rho[i]
+        rho_out[i] = rho[i]
+    return advanced
 
 
 @wp.func
@@ -326,19 +341,11 @@ def store_state_out(i: int, moving: bool, xn: wp.vec3, vn: wp.vec3, h: float, P:
                     active_out: wp.array(dtype=wp.int32)):
     """Row i of state_out, every array: (xn, vn) for a moving particle (active fluid), else x, v copied; the
     active flag copied; rho + drho h and its pressure where the density is advanced (fluid, dynamic
-    boundaries), else rho, p copied."""
-    if moving:
-        x_out[i] = xn
-        v_out[i] = vn
-    else:
-        x_out[i] = x[i]
-        v_out[i] = v[i]
-    active_out[i] = active[i]
-    if kind[i] == FLUID or dynamic_boundary != 0:
-        advance_density(i, h, rho, drho, kind, P, rho_out, p_out)
-    else:
-        rho_out[i] = rho[i]
+    boundaries), else rho, p copied (store_stage, plus the pressure and the active flag)."""
+    if store_stage(i, moving, xn, vn, h, P, x, v, rho, drho, kind, dynamic_boundary, x_out, v_out, rho_out,
+                   p_out) == 0:
         p_out[i] = p[i]
+    active_out[i] = active[i]
 
 
 @wp.kernel
