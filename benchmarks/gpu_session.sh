@@ -10,7 +10,8 @@
 # the cap and on wall_impact (a baseline source tree in $BASE_TREE, default .base: `git archive REV | tar x -C .base`
 # and `echo REV > .base/COMMIT`, carried with the call; with a .mid tree too, "after" is .mid and "now" this tree,
 # with and without its neighbour list), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028 with and without
-# the neighbour list (MIPPS, ms/step vs particles; issue 12). A short call:
+# the neighbour list and in lattice order (MIPPS, ms/step vs particles; issue 12), order = the particles' memory
+# order (cells / lattice) on the crucible at the cap (issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -81,8 +82,19 @@ if [ "$part" = scale ]; then
     timeout ${SCALE_TIMEOUT:-170} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp $dp \
       --set fluid.0.temperature=1100 --steps ${SCALE_STEPS:-100} --warmup 3 --variant explicit \
       --variant explicit_list=explicit --set 'solver.neighbour_list="on"' \
+      --variant explicit_lattice=explicit --set 'solver.particle_order="lattice"' \
       --out "$OUT/run_crucible_scale_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -4
   done
+fi
+if [ "$part" = order ]; then
+  # issue 12: the particles' memory order (solver.particle_order: cells = Z-order of the 2h cells, lattice = the
+  # build's x-y-z order), semi-implicit and explicit on the crucible at the cap
+  timeout ${ORDER_CAP_TIMEOUT:-240} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 \
+    --dp ${ORDER_DP:-0.008} --set fluid.0.temperature=1100 --steps ${ORDER_STEPS:-60} --warmup 3 --timeout 100 \
+    --variant si_cells=semi_implicit --variant si_lattice=semi_implicit --set 'solver.particle_order="lattice"' \
+    --variant si_cells_nolist=semi_implicit --set 'solver.neighbour_list="off"' \
+    --variant ex_cells=explicit --variant ex_lattice=explicit --set 'solver.particle_order="lattice"' \
+    --out "$OUT/run_crucible_cap_order.json" 2>&1 | grep -v "^Warp\|^Module" | tail -8
 fi
 if [ "$part" = lava ] || [ "$part" = all ]; then
   timeout 200 python3 benchmarks/explicit_vs_semi_implicit.py scenarios/crucible_incline.toml --device cuda:0 \

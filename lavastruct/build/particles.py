@@ -173,11 +173,49 @@ def build_particles(scene) -> Particles:
     parts = Particles(x=x, v=v, rho=np.concatenate([rho_f, rho_b]), kind=kind, v_wall=vw, region=reg,
                       wall_nd=wall_nd, n_fluid=nf,
                       c0=c0, B=B, fluid_height=height)
+    if s.particle_order == "cells":
+        order_by_cells(parts, 2.0 * s.h_factor * dp)
     if bodies:
         from .bodies import append_body_particles
 
         append_body_particles(parts, bodies, xf, elev_f, up, gmag, scene, len(solids))
     return parts
+
+
+def morton_keys(cells: np.ndarray) -> np.ndarray:
+    """Z-order (Morton) keys of integer cell coordinates (M, 3) >= 0, 21 bits an axis interleaved into one
+    uint64 (x in bit 0, y in bit 1, z in bit 2 of each triple): cells near in space get near keys."""
+    c = np.asarray(cells, np.uint64) & np.uint64(0x1FFFFF)
+    key = np.zeros(len(c), np.uint64)
+    for bit in range(21):
+        for k in range(3):
+            key |= ((c[:, k] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + k)
+    return key
+
+
+def order_by_cells(parts: Particles, cell: float) -> None:
+    """Reorder the fluid block [0, n_fluid) and the boundary block [n_fluid, n) of ``parts`` in place, each
+    by the Z-order of its particles' cells of width ``cell`` [m] (the support 2h, the hash grid's cell), ties
+    in lattice order (a stable sort). The neighbours of a particle then sit in a few runs of nearby indices, so
+    the gathers of every pair kernel read fewer cache lines than in the lattice's (x, y, z) order, where the
+    neighbours one cell away in x are a whole y-z plane of the lattice apart (shared/notes/gpu-floor.md: the
+    memory order of the particles sets the cost of a pass). Only the order changes. A pair sum walks the hash
+    grid's cells in the grid's order and, inside a cell, the points in index order (Warp's stable sort by cell);
+    the sort here is stable, so inside a cell the lattice's relative order, and with it the order of every
+    pair sum, is kept: on the CPU a run is bit-identical to one in lattice order (tests/test_particle_order.py).
+    Done once at build; the fluid's order then drifts as it flows (no periodic re-sort)."""
+    if parts.n == 0:
+        return
+    # cells on the hash grid's own lattice (wp.HashGrid: floor(x / cell width), origin 0), shifted to >= 0: a
+    # Z-order leaf is one grid cell, so the threads of a cell (launched in the grid's cell order) read their own
+    # particles from one contiguous run
+    cells = np.floor(parts.x / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    nf = parts.n_fluid
+    perm = np.concatenate([np.argsort(morton_keys(cells[:nf]), kind="stable"),
+                           nf + np.argsort(morton_keys(cells[nf:]), kind="stable")])
+    for name in ("x", "v", "rho", "kind", "v_wall", "region", "wall_nd"):
+        setattr(parts, name, getattr(parts, name)[perm])
 
 
 def _union_sdf(solids, pts):
@@ -211,4 +249,4 @@ def _hydrostatic_boundary(xf, elev_f, xb, up, dp, rho0, gmag, B, gamma, scene):
     return rho0 * (p / B + 1.0) ** (1.0 / gamma)
 
 
-__all__ = ["Particles", "build_particles", "box_sdf", "FLUID", "BOUNDARY"]
+__all__ = ["Particles", "build_particles", "box_sdf", "morton_keys", "order_by_cells", "FLUID", "BOUNDARY"]

@@ -129,6 +129,11 @@ class SolverConfig:
                                     "neighbour passes (the semi-implicit viscous operator, heat transfer, a yield "
                                     "stress), off for the explicit step of an isothermal Newtonian fluid, whose "
                                     "two passes did not pay for the list on the CPU")
+    particle_order: str = param("cells", choices=("cells", "lattice"),
+                                doc="memory order of the particles, set once at build: cells = the fluid and the "
+                                    "boundary each sorted by the Z-order of their 2h cells, so that neighbours "
+                                    "sit at nearby indices; lattice = the build lattice's x-y-z order (for "
+                                    "comparison; the same particles, results equal up to float32 rounding)")
     cfl: CflConfig = section(CflConfig)
     linear: LinearSolverConfig = section(LinearSolverConfig)
 

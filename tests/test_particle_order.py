@@ -1,0 +1,100 @@
+"""The particles' memory order (issue 12; build/particles.py order_by_cells, solver.particle_order).
+
+The build sorts the fluid block and the boundary block, each by the Z-order of its particles' cells of
+the hash grid (width 2h). Two claims are checked:
+
+* **It changes nothing but the order.** The particle set is the same (every per-particle field, row for
+  row, once both are sorted by position), and a run is the same: every pair sum walks the hash grid's
+  cells in the grid's order and, inside a cell, the points in index order (Warp sorts the points by cell
+  with a stable sort). The Z-order sort is stable too (ties in lattice order), so inside each cell the
+  relative index order, and so the order of every float32 sum, is the lattice's. On the CPU (one thread,
+  deterministic) the states after 40 steps must therefore be bit-identical once mapped back to one order:
+  the semi-implicit viscous dam break (its Krylov dot products are float64 sums, in another slot order,
+  rounded to float32: they come out identical here) and a wall of Newton tiles (body loads).
+* **It does what it is for.** The neighbours of a fluid particle sit in fewer runs of nearby indices:
+  counted as the distinct blocks of 32 consecutive indices (384 B of positions) among each fluid
+  particle's neighbours within 2h, a proxy for the cache lines a gather reads. Measured on the crucible
+  at dp 0.016 (20,630 particles): 13.86 blocks per fluid particle in lattice order, 11.28 in cell order
+  (0.81); at dp 0.008 (102k particles) 18.6 against 11.7 (0.63): the gain grows with the lattice's planes.
+  The bound 0.9 is above the measured 0.81 for float noise in the build, and below 1 so that an order that
+  does nothing (or the lattice's) fails.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import DEVICE
+from lavastruct.build.particles import build_particles, morton_keys
+from lavastruct.scene.loader import load_scene
+from lavastruct.simulation import Simulation
+
+ROOT = Path(__file__).resolve().parents[1]
+FIELDS = ("x", "v", "rho", "kind", "v_wall", "region", "wall_nd")
+
+
+def _scene(name, overrides, order):
+    return load_scene(ROOT / "scenarios" / f"{name}.toml", overrides + [f'solver.particle_order="{order}"'])
+
+
+def test_morton_keys_interleave_bits():
+    # (x, y, z) = (1, 0, 0) -> bit 0, (0, 1, 0) -> bit 1, (0, 0, 1) -> bit 2, (2, 0, 0) -> bit 3
+    keys = morton_keys(np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [2, 0, 0], [3, 3, 3]]))
+    assert keys.tolist() == [1, 2, 4, 8, 63]
+
+
+def test_same_particles_each_block_in_place():
+    parts = {o: build_particles(_scene("wall_impact_small", [], o)) for o in ("lattice", "cells")}
+    a, b = parts["lattice"], parts["cells"]
+    assert a.n == b.n and a.n_fluid == b.n_fluid
+    assert not np.array_equal(a.x, b.x), "the cell order should differ from the lattice's"
+    # the fluid stays first, the boundary after it, the body particles last and untouched
+    for p in (a, b):
+        assert np.all(p.kind[: p.n_fluid] == 0) and np.all(p.kind[p.n_fluid:] != 0)
+    assert np.array_equal(a.body_id, b.body_id)
+    nb = int(np.count_nonzero(a.body_id < 0))
+    assert np.array_equal(a.x[nb:], b.x[nb:])
+    ka, kb = np.lexsort(a.x.T), np.lexsort(b.x.T)
+    for f in FIELDS:
+        assert np.array_equal(getattr(a, f)[ka], getattr(b, f)[kb]), f
+
+
+@pytest.mark.parametrize("name,overrides", [("dam_break_viscous", ["solver.dp=0.04"]), ("wall_impact_small", [])])
+def test_run_is_the_same_in_either_order(name, overrides):
+    out = {}
+    for order in ("lattice", "cells"):
+        sim = Simulation(_scene(name, overrides, order), DEVICE)
+        key = np.lexsort(sim.state.x.numpy().T)
+        sim.advance(40)
+        st = sim.state
+        out[order] = {k: getattr(st, k).numpy()[key] for k in ("x", "v", "rho", "p")}
+        out[order]["t"] = st.t.numpy().copy()
+        out[order]["mu"] = sim.work.mu.numpy()[key]
+        if sim.coupling is not None:
+            out[order]["body_force"] = sim.coupling.body_force.numpy().copy()
+            out[order]["body_q"] = sim.coupling.s0.body_q.numpy().copy()
+    assert out["lattice"].keys() == out["cells"].keys()
+    for k in out["lattice"]:
+        assert np.array_equal(out["lattice"][k], out["cells"][k]), k
+
+
+def _blocks_per_fluid_particle(p, radius, block=32):
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(p.x).query_pairs(radius, output_type="ndarray")
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    fluid = i < p.n_fluid
+    distinct = np.unique(i[fluid].astype(np.int64) * (p.n // block + 1) + j[fluid] // block)
+    return len(distinct) / p.n_fluid
+
+
+def test_cell_order_gathers_from_fewer_blocks():
+    pytest.importorskip("scipy")
+    dp = 0.016
+    blocks = {}
+    for order in ("lattice", "cells"):
+        sc = _scene("crucible_incline", [f"solver.dp={dp}"], order)
+        blocks[order] = _blocks_per_fluid_particle(build_particles(sc), 2 * sc.solver.h_factor * dp)
+    assert blocks["cells"] < 0.9 * blocks["lattice"], blocks
