@@ -74,6 +74,10 @@ class ViscousSolver:
         self.k_max = slots if self.operator == "assembled" else 1
         self.k_wall = slots if self.implicit_walls else 0
         self.k_b = slots if self.implicit_walls else 0
+        #: index step between the slots of an ELL row (sph/viscous_implicit.py ell_row_stride): 1 on the CPU (a
+        #: row contiguous, read in order by its one thread), N on CUDA (slot e of every row together, so that a
+        #: warp's consecutive rows read one contiguous run per slot)
+        self.ss = n if wp.get_device(dev).is_cuda else 1
         z = lambda k, dt: wp.zeros(max(k, 1), dtype=dt, device=dev)  # noqa: E731
         self.cols, self.vals = z(n * self.k_max, wp.int32), z(n * self.k_max, float)
         self.wcols, self.wvals, self.wcount = z(n * self.k_wall, wp.int32), z(n * self.k_wall, float), z(n, wp.int32)
@@ -115,7 +119,8 @@ class ViscousSolver:
         """sb = s_b(u) = sum_f w_bf u_f of the wet wall particles (the implicit mirror of the last assembly)."""
         m = self.model
         wp.launch(K.wall_mirror_apply, dim=max(m.n_boundary, 1), device=m.device,
-                  inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, u], outputs=[sb])
+                  inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, self.ss, u],
+                  outputs=[sb])
 
     # -- one product y = A u, accumulating w . y and y . y ------------------------------------
     def _apply(self, nb, x, rho, mu, dt, theta, u, w, y):
@@ -125,7 +130,7 @@ class ViscousSolver:
                 self.mirror_apply(u, self.sb)
             wp.launch(K.apply_assembled, dim=self.n_rows, device=m.device,
                       inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount,
-                              self.k_wall, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w],
+                              self.k_wall, self.ss, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w],
                       outputs=[y, self.acc])
         else:
             wp.launch(K.apply_matrix_free, dim=m.n, device=m.device,
@@ -149,12 +154,13 @@ class ViscousSolver:
             self.n_wet.zero_()
             wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev,
                       inputs=[nb, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
-                              self.k_b], outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow,
-                                                  self.wet, self.wet_rows, self.n_wet])
+                              self.k_b, self.ss],
+                      outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow, self.wet, self.wet_rows,
+                               self.n_wet])
             v_known = self.known
         wp.launch(K.assemble_viscous, dim=m.n, device=dev,
                   inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,
-                          self.k_max, self.k_wall],
+                          self.k_max, self.k_wall, self.ss],
                   outputs=[self.cols, self.vals, self.count, self.wcols, self.wvals, self.wcount, self.wall_diag,
                            self.wall_rhs, self.dinv, self.overflow])
         self._apply(nb, x, rho, mu, dt, theta, u, u, self.ap)

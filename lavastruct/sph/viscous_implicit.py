@@ -45,13 +45,26 @@ def is_unknown(i: int, kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp
     return kind[i] == FLUID and active[i] != 0
 
 
+@wp.func
+def ell_row_stride(width: int, ss: int):
+    """Index step from one ELL row to the next: ``width`` in the row-contiguous layout (slot stride ss = 1,
+    the CPU's: a thread reads its row in order), 1 in the interleaved one (ss = N rows, CUDA's: the threads
+    of a warp, consecutive rows, read one slot of their rows from one contiguous run). Entry e of row r
+    is at r * ell_row_stride(width, ss) + e * ss in either."""
+    if ss == 1:
+        return width
+    return 1
+
+
 @wp.func(inline=True)
 def row_append(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float), overflow: wp.array(dtype=wp.int32),
-               row: int, width: int, n: int, j: int, c: float):
-    """Entry n of an ELL row of ``width`` slots = (j, c), or one more overflow when the row is full; n + 1."""
+               row: int, width: int, ss: int, n: int, j: int, c: float):
+    """Entry n of an ELL row of ``width`` slots (slot stride ss: ell_row_stride) = (j, c), or one more
+    overflow when the row is full; n + 1."""
     if n < width:
-        cols[row * width + n] = j
-        vals[row * width + n] = c
+        k = row * ell_row_stride(width, ss) + n * ss
+        cols[k] = j
+        vals[k] = c
     else:
         wp.atomic_add(overflow, 0, 1)
     return n + 1
@@ -60,7 +73,8 @@ def row_append(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float), over
 @wp.struct
 class AssembleArgs:
     """What assemble_viscous' pair term writes and reads besides the particle fields: the ELL rows (fluid
-    neighbours) and the wall rows of row i (store, k_max, k_wall: see the kernel), and theta dt, rho_i, mu_i."""
+    neighbours) and the wall rows of row i (store, k_max, k_wall, the slot stride ss: see the kernel), and
+    theta dt, rho_i, mu_i."""
 
     cols: wp.array(dtype=wp.int32)
     vals: wp.array(dtype=float)
@@ -71,6 +85,7 @@ class AssembleArgs:
     store: int
     k_max: int
     k_wall: int
+    ss: int
     tdt: float
     rhoi: float
     mui: float
@@ -98,14 +113,14 @@ def assemble_pair(P: SphParams, pf: ViscousFields, a: AssembleArgs, s: AssembleS
     s.diag += c
     if pf.kind[j] == FLUID:
         if a.store != 0:
-            s.n = row_append(a.cols, a.vals, a.overflow, a.i, a.k_max, s.n, j, c)
+            s.n = row_append(a.cols, a.vals, a.overflow, a.i, a.k_max, a.ss, s.n, j, c)
         else:
             s.n += 1
     else:
         s.wd += c
         s.wr += c * pf.v[j]
         if a.k_wall > 0:
-            s.nw = row_append(a.wcols, a.wvals, a.overflow, a.i, a.k_wall, s.nw, j, c)
+            s.nw = row_append(a.wcols, a.wvals, a.overflow, a.i, a.k_wall, a.ss, s.nw, j, c)
     return s
 
 
@@ -116,12 +131,14 @@ _assemble_sums = make_neighbour_sum(assemble_pair, active_any)
 def assemble_viscous(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float),
                      mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
                      mu: wp.array(dtype=float), v: wp.array(dtype=wp.vec3), dt: wp.array(dtype=float), theta: float,
-                     store: int, k_max: int, k_wall: int, cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
+                     store: int, k_max: int, k_wall: int, ss: int, cols: wp.array(dtype=wp.int32),
+                     vals: wp.array(dtype=float),
                      count: wp.array(dtype=wp.int32), wcols: wp.array(dtype=wp.int32),
                      wvals: wp.array(dtype=float), wcount: wp.array(dtype=wp.int32), wall_diag: wp.array(dtype=float),
                      wall_rhs: wp.array(dtype=wp.vec3), dinv: wp.array(dtype=float),
                      overflow: wp.array(dtype=wp.int32)):
-    """Rows of the operator for fluid particle i (ELL layout with k_max slots if store != 0),
+    """Rows of the operator for fluid particle i (ELL layout with k_max slots if store != 0, slot stride ss:
+    ell_row_stride),
     its wall terms and its Jacobi preconditioner 1 / (m_i (1 + theta dt sum_j K_ij)).
 
     ``v`` holds the known part of each wall particle's velocity: the stage's wall velocity
@@ -137,7 +154,7 @@ def assemble_viscous(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), r
         return
     fields = ViscousFields(x=x, kind=kind, active=active, mass=mass, rho=rho, v=v, mu=mu)
     args = AssembleArgs(cols=cols, vals=vals, wcols=wcols, wvals=wvals, overflow=overflow, i=i, store=store,
-                        k_max=k_max, k_wall=k_wall, tdt=theta * dt[0], rhoi=rho[i], mui=mu[i])
+                        k_max=k_max, k_wall=k_wall, ss=ss, tdt=theta * dt[0], rhoi=rho[i], mui=mu[i])
     s = _assemble_sums(nb, P, fields, i, x[i], P.support, args, AssembleSums())
     count[i] = wp.min(s.n, k_max)
     if k_wall > 0:
@@ -165,14 +182,15 @@ def accumulate_apply(acc: wp.array2d(dtype=wp.vec3d), i: int, w: wp.vec3, y: wp.
 @wp.struct
 class WallMirrorArgs:
     """What wall_mirror_assemble's pair term reads and writes besides the particle fields: the row of wall
-    particle b (the weights W_bf of its fluid neighbours, normalised after the loop; k_b slots), and b's
-    normal and depth (wall_nd[b])."""
+    particle b (the weights W_bf of its fluid neighbours, normalised after the loop; k_b slots, slot stride
+    ss), and b's normal and depth (wall_nd[b])."""
 
     bcols: wp.array(dtype=wp.int32)
     bvals: wp.array(dtype=float)
     overflow: wp.array(dtype=wp.int32)
     b: int
     k_b: int
+    ss: int
     nd: wp.vec4
 
 
@@ -182,7 +200,7 @@ def wall_mirror_pair(P: SphParams, pf: WallMirrorFields, a: WallMirrorArgs, s: S
     w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
     s.sw += w
     s.sdw += w * mirror_height(wp.vec3(a.nd[0], a.nd[1], a.nd[2]), a.nd[3], rbj)
-    s.n = row_append(a.bcols, a.bvals, a.overflow, a.b, a.k_b, s.n, j, w)
+    s.n = row_append(a.bcols, a.bvals, a.overflow, a.b, a.k_b, a.ss, s.n, j, w)
     return s
 
 
@@ -192,7 +210,8 @@ _wall_mirror_sums = make_neighbour_sum(wall_mirror_pair, active_fluid, neighbour
 @wp.kernel
 def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
                          active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
-                         wall_nd: wp.array(dtype=wp.vec4), noslip: int, k_b: int, bcols: wp.array(dtype=wp.int32),
+                         wall_nd: wp.array(dtype=wp.vec4), noslip: int, k_b: int, ss: int,
+                         bcols: wp.array(dtype=wp.int32),
                          bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
                          known: wp.array(dtype=wp.vec3), overflow: wp.array(dtype=wp.int32),
                          wet: wp.array(dtype=wp.int32), wet_rows: wp.array(dtype=wp.int32),
@@ -216,7 +235,7 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
         return
     wet_rows[wp.atomic_add(n_wet, 0, 1)] = b
     nd = wall_nd[b]
-    args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, b=b, k_b=k_b, nd=nd)
+    args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, b=b, k_b=k_b, ss=ss, nd=nd)
     s = _wall_mirror_sums(nb, P, WallMirrorFields(x=x, kind=kind, active=active), b, x[b], P.support, args,
                           ShepardSums())
     sw = s.sw
@@ -226,8 +245,9 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
     if noslip == 2:
         ratio = mirror_ratio(nd[3], sw, s.sdw)
     if sw > 0.0:
+        base = b * ell_row_stride(k_b, ss)
         for e in range(n):
-            bvals[b * k_b + e] = bvals[b * k_b + e] * ratio / sw
+            bvals[base + e * ss] = bvals[base + e * ss] * ratio / sw
         known[b] = (1.0 + ratio) * v_wall[b]
     else:
         bcount[b] = 0
@@ -237,7 +257,7 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
 @wp.kernel
 def wall_mirror_apply(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=wp.int32),
                       bcols: wp.array(dtype=wp.int32), bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
-                      k_b: int, u: wp.array(dtype=wp.vec3), sb: wp.array(dtype=wp.vec3)):
+                      k_b: int, ss: int, u: wp.array(dtype=wp.vec3), sb: wp.array(dtype=wp.vec3)):
     """s_b = sum_f w_bf u_f for the wet wall particles b = wet_rows[t], t < n_wet (wall_mirror_assemble), launched
     over the boundary rows: the dry ones, which no fluid row reads, cost one comparison each. Each s_b is its own
     sum, so the order of wet_rows changes nothing."""
@@ -246,19 +266,21 @@ def wall_mirror_apply(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=
         return
     b = wet_rows[t]
     acc = wp.vec3(0.0, 0.0, 0.0)
+    base = b * ell_row_stride(k_b, ss)
     for e in range(bcount[b]):
-        acc += bvals[b * k_b + e] * u[bcols[b * k_b + e]]
+        acc += bvals[base + e * ss] * u[bcols[base + e * ss]]
     sb[b] = acc
 
 
 @wp.kernel
 def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float), count: wp.array(dtype=wp.int32),
                     k_max: int, wcols: wp.array(dtype=wp.int32), wvals: wp.array(dtype=float),
-                    wcount: wp.array(dtype=wp.int32), k_wall: int, sb: wp.array(dtype=wp.vec3),
+                    wcount: wp.array(dtype=wp.int32), k_wall: int, ss: int, sb: wp.array(dtype=wp.vec3),
                     wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float),
                     kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3),
                     w: wp.array(dtype=wp.vec3), y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
-    """y = A u from the stored rows (+ sum_b c_ib s_b for implicit walls); accumulates w . y and y . y."""
+    """y = A u from the stored rows (slot stride ss: ell_row_stride) (+ sum_b c_ib s_b for implicit walls);
+    accumulates w . y and y . y."""
     i = wp.tid()
     if not is_unknown(i, kind, active):
         y[i] = wp.vec3(0.0, 0.0, 0.0)
@@ -271,22 +293,23 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
     s1 = wp.vec3(0.0, 0.0, 0.0)
     s2 = wp.vec3(0.0, 0.0, 0.0)
     s3 = wp.vec3(0.0, 0.0, 0.0)
-    base = i * k_max
+    base = i * ell_row_stride(k_max, ss)
     c = count[i]
     quads = c / 4
     for q in range(quads):
-        k = base + 4 * q
+        k = base + 4 * q * ss
         s0 += vals[k] * (ui - u[cols[k]])
-        s1 += vals[k + 1] * (ui - u[cols[k + 1]])
-        s2 += vals[k + 2] * (ui - u[cols[k + 2]])
-        s3 += vals[k + 3] * (ui - u[cols[k + 3]])
-    for k in range(base + 4 * quads, base + c):
+        s1 += vals[k + ss] * (ui - u[cols[k + ss]])
+        s2 += vals[k + 2 * ss] * (ui - u[cols[k + 2 * ss]])
+        s3 += vals[k + 3 * ss] * (ui - u[cols[k + 3 * ss]])
+    for e in range(4 * quads, c):
+        k = base + e * ss
         s0 += vals[k] * (ui - u[cols[k]])
     s = ui * (1.0 + wall_diag[i]) + ((s0 + s1) + (s2 + s3))
     if k_wall > 0:
-        wb = i * k_wall
+        wb = i * ell_row_stride(k_wall, ss)
         for n in range(wcount[i]):
-            s += wvals[wb + n] * sb[wcols[wb + n]]
+            s += wvals[wb + n * ss] * sb[wcols[wb + n * ss]]
     yi = mass[i] * s
     y[i] = yi
     accumulate_apply(acc, i, w[i], yi)
