@@ -99,7 +99,7 @@ class ViscousSolver:
         if self.method == "bicgstab":
             self.rhat, self.vv, self.s_, self.t_, self.phat, self.shat = (
                 wp.zeros(n, dtype=wp.vec3, device=dev) for _ in range(6))
-            self.sc = wp.zeros(5, dtype=wp.vec3d, device=dev)
+            self.sc = wp.zeros(4, dtype=wp.vec3d, device=dev)
         self.acc = wp.zeros((K.N_Q, K.N_SLOTS), dtype=wp.vec3d, device=dev)
         self.rz = wp.zeros(1, dtype=wp.vec3d, device=dev)
         self.bb = wp.zeros(1, dtype=wp.vec3d, device=dev)
@@ -204,7 +204,6 @@ class ViscousSolver:
                   outputs=[self.iters, self.cond, self.best])
 
         def body():
-            wp.launch(K.bicg_beta, dim=1, device=dev, inputs=[self.sc])
             wp.launch(K.bicg_p, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
             self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)

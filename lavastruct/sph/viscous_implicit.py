@@ -544,7 +544,7 @@ def bicg_init(b: wp.array(dtype=wp.vec3), wall_rhs: wp.array(dtype=wp.vec3), mas
 @wp.kernel
 def bicg_start(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
                iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32), best: wp.array(dtype=wp.float64)):
-    """sc = [rho_new, rho_old, alpha, omega, beta]."""
+    """sc = [rho_new, rho_old, alpha, omega] (beta is formed from them where it is used: bicg_p)."""
     one = wp.vec3d(wp.float64(1.0), wp.float64(1.0), wp.float64(1.0))
     sc[0] = slot_sum(acc, Q_RHR)
     sc[1] = one
@@ -564,9 +564,9 @@ def safe_div(a: wp.float64, b: wp.float64):
     return a / b
 
 
-@wp.kernel
+@wp.func
 def bicg_beta(sc: wp.array(dtype=wp.vec3d)):
-    """beta = (rho_new / rho_old) (alpha / omega)."""
+    """beta = (rho_new / rho_old) (alpha / omega), from sc = [rho_new, rho_old, alpha, omega]."""
     rn = sc[0]
     ro = sc[1]
     al = sc[2]
@@ -574,19 +574,20 @@ def bicg_beta(sc: wp.array(dtype=wp.vec3d)):
     bt = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     for c in range(3):
         bt[c] = safe_div(rn[c], ro[c]) * safe_div(al[c], om[c])
-    sc[4] = bt
+    return bt
 
 
 @wp.kernel
 def bicg_p(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
            dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
            p: wp.array(dtype=wp.vec3), phat: wp.array(dtype=wp.vec3)):
-    """p = r + beta (p - omega v); phat = D^-1 p."""
+    """p = r + beta (p - omega v); phat = D^-1 p. Every thread forms beta from the four scalars itself (the
+    same float64 operations, so the same value): no one-thread launch before this one in each iteration."""
     i = wp.tid()
     if not is_unknown(i, kind, active):
         phat[i] = wp.vec3(0.0, 0.0, 0.0)
         return
-    pi = r[i] + wp.cw_mul(v3(sc[4]), p[i] - wp.cw_mul(v3(sc[3]), vv[i]))
+    pi = r[i] + wp.cw_mul(v3(bicg_beta(sc)), p[i] - wp.cw_mul(v3(sc[3]), vv[i]))
     p[i] = pi
     phat[i] = dinv[i] * pi
 
