@@ -11,7 +11,8 @@
 # and `echo REV > .base/COMMIT`, carried with the call; with a .mid tree too, "after" is .mid and "now" this tree,
 # with and without its neighbour list), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028 with and without
 # the neighbour list and in lattice order (MIPPS, ms/step vs particles; issue 12), order = the particles' memory
-# order (cells / lattice) on the crucible at the cap (issue 12). A short call:
+# order (cells / lattice) on the crucible at the cap (issue 12), tank = the dam break in a tank 1 / 2 / 4 times as
+# long (issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -95,6 +96,12 @@ if [ "$part" = order ]; then
     --variant si_cells_nolist=semi_implicit --set 'solver.neighbour_list="off"' \
     --variant ex_cells=explicit --variant ex_lattice=explicit --set 'solver.particle_order="lattice"' \
     --out "$OUT/run_crucible_cap_order.json" 2>&1 | grep -v "^Warp\|^Module" | tail -8
+fi
+if [ "$part" = tank ]; then
+  # issue 12: the same water in a tank made 1, 2, 4 times as long (cost that follows the wetted boundary), at a
+  # resolution where the GPU is less launch-bound (dam_break at dp 0.003: about 44k fluid particles)
+  timeout ${TANK_TIMEOUT:-200} python3 benchmarks/boundary_cost.py --device cuda:0 --lengths 1 2 4 --steps 200 \
+    --set solver.dp=${TANK_DP:-0.003} --out "$OUT/boundary_cost_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -8
 fi
 if [ "$part" = lava ] || [ "$part" = all ]; then
   timeout 200 python3 benchmarks/explicit_vs_semi_implicit.py scenarios/crucible_incline.toml --device cuda:0 \
