@@ -4,13 +4,20 @@ The build sorts the fluid block and the boundary block, each by the Z-order of i
 the hash grid (width 2h). Two claims are checked:
 
 * **It changes nothing but the order.** The particle set is the same (every per-particle field, row for
-  row, once both are sorted by position), and a run is the same: every pair sum walks the hash grid's
+  row, once both are sorted by position). A run starts bit-identical: every pair sum walks the hash grid's
   cells in the grid's order and, inside a cell, the points in index order (Warp sorts the points by cell
-  with a stable sort). The Z-order sort is stable too (ties in lattice order), so inside each cell the
-  relative index order, and so the order of every float32 sum, is the lattice's. On the CPU (one thread,
-  deterministic) the states after 40 steps must therefore be bit-identical once mapped back to one order:
-  the semi-implicit viscous dam break (its Krylov dot products are float64 sums, in another slot order,
-  rounded to float32: they come out identical here) and a wall of Newton tiles (body loads).
+  with a stable sort); the Z-order sort is stable too (ties in lattice order), so as long as the particles
+  of a cell all come from one starting cell, the order of every float32 sum is the lattice's. On the CPU
+  (one thread, deterministic) the states after 20 steps must be bit-identical once mapped back to one
+  order: the semi-implicit viscous dam break (its Krylov dot products are float64 sums, in another slot
+  order, rounded to float32: they come out identical) and a wall of Newton tiles (body loads). Once
+  particles from different starting cells share a cell, their Z-order and lattice order can disagree and
+  that cell's sums are added in another order: the runs then differ at float32 rounding, which the flow
+  amplifies as it would any rounding change. The wall impact after 200 steps (a splashing front):
+  measured max |dx| = 2.4e-6 dp, max |dv| = 7.6e-6 v_max, max |drho| = 4.9e-7 rho0. The bound 1e-4 (of dp,
+  v_max, rho0) is 13x the largest of them, and 100x below the 1% at which a flow quantity would be
+  considered changed; an order that lost or doubled a pair would move a particle's density by ~1%
+  (one of ~75 neighbours) at once.
 * **It does what it is for.** The neighbours of a fluid particle sit in fewer runs of nearby indices:
   counted as the distinct blocks of 32 consecutive indices (384 B of positions) among each fluid
   particle's neighbours within 2h, a proxy for the cache lines a gather reads. Measured on the crucible
@@ -60,23 +67,52 @@ def test_same_particles_each_block_in_place():
         assert np.array_equal(getattr(a, f)[ka], getattr(b, f)[kb]), f
 
 
-@pytest.mark.parametrize("name,overrides", [("dam_break_viscous", ["solver.dp=0.04"]), ("wall_impact_small", [])])
-def test_run_is_the_same_in_either_order(name, overrides):
+def _states(name, overrides, checkpoints):
+    """{order: [the fields at each step count of ``checkpoints``, in the lattice order's row order]}."""
     out = {}
     for order in ("lattice", "cells"):
         sim = Simulation(_scene(name, overrides, order), DEVICE)
         key = np.lexsort(sim.state.x.numpy().T)
-        sim.advance(40)
-        st = sim.state
-        out[order] = {k: getattr(st, k).numpy()[key] for k in ("x", "v", "rho", "p")}
-        out[order]["t"] = st.t.numpy().copy()
-        out[order]["mu"] = sim.work.mu.numpy()[key]
-        if sim.coupling is not None:
-            out[order]["body_force"] = sim.coupling.body_force.numpy().copy()
-            out[order]["body_q"] = sim.coupling.s0.body_q.numpy().copy()
-    assert out["lattice"].keys() == out["cells"].keys()
-    for k in out["lattice"]:
-        assert np.array_equal(out["lattice"][k], out["cells"][k]), k
+        rows, done = [], 0
+        for steps in checkpoints:
+            sim.advance(steps - done)
+            done = steps
+            st = sim.state
+            f = {k: getattr(st, k).numpy()[key] for k in ("x", "v", "rho", "p")}
+            f["t"] = st.t.numpy().copy()
+            f["mu"] = sim.work.mu.numpy()[key]
+            if sim.coupling is not None:
+                f["body_force"] = sim.coupling.body_force.numpy().copy()
+                f["body_q"] = sim.coupling.s0.body_q.numpy().copy()
+            rows.append(f)
+        out[order] = rows
+    return out
+
+
+def _assert_identical(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+
+
+def test_viscous_dam_break_starts_identical():
+    runs = _states("dam_break_viscous", ["solver.dp=0.04"], [20])
+    _assert_identical(runs["lattice"][0], runs["cells"][0])
+
+
+def test_wall_impact_identical_then_equal_to_rounding():
+    runs = _states("wall_impact_small", [], [20, 200])
+    _assert_identical(runs["lattice"][0], runs["cells"][0])
+    a, b = runs["lattice"][1], runs["cells"][1]
+    sc = _scene("wall_impact_small", [], "cells")
+    dp, rho0, tol = sc.solver.dp, sc.material.density, 1e-4
+    vmax = np.abs(a["v"]).max()
+    assert np.abs(a["t"] - b["t"]).max() < tol * a["t"].max()
+    assert np.abs(a["x"] - b["x"]).max() < tol * dp
+    assert np.abs(a["v"] - b["v"]).max() < tol * vmax
+    assert np.abs(a["rho"] - b["rho"]).max() < tol * rho0
+    f = np.abs(a["body_force"]).max()
+    assert np.abs(a["body_force"] - b["body_force"]).max() <= tol * f
 
 
 def _blocks_per_fluid_particle(p, radius, block=32):

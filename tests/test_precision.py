@@ -12,6 +12,13 @@ from lavastruct.scene import scene_from_dict
 from lavastruct.simulation import Simulation
 
 
+def ell_row(lin, cols, vals, r, width, c):
+    """Entries (columns, values) 0..c-1 of ELL row r of ``width`` slots in the solver's layout (slot stride
+    lin.ss: 1 = row-contiguous, the CPU's; N = interleaved, CUDA's; sph/viscous_implicit.py ell_row_stride)."""
+    k = r * (width if lin.ss == 1 else 1) + np.arange(c) * lin.ss
+    return cols[k], vals[k]
+
+
 def assembled_system(solver):
     """The last solve's matrix and right-hand side over the fluid unknowns, in float64."""
     lin = solver.linear
@@ -19,22 +26,21 @@ def assembled_system(solver):
     nf = m.n_fluid
     mass = m.mass.numpy().astype(np.float64)
     cols, vals, count = lin.cols.numpy(), lin.vals.numpy().astype(np.float64), lin.count.numpy()
+    wcols, wvals, wcount = lin.wcols.numpy(), lin.wvals.numpy().astype(np.float64), lin.wcount.numpy()
+    bcols, bvals, bcount = lin.bcols.numpy(), lin.bvals.numpy().astype(np.float64), lin.bcount.numpy()
     wd = lin.wall_diag.numpy().astype(np.float64)
     rows, cc, data = [], [], []
     for i in range(nf):
         k = count[i]
-        c = cols[i * lin.k_max: i * lin.k_max + k]
-        v = vals[i * lin.k_max: i * lin.k_max + k]
+        c, v = ell_row(lin, cols, vals, i, lin.k_max, k)
         rows += [i] * (k + 1)
         cc += [i] + list(c)
         data += [mass[i] * (1.0 + wd[i] + v.sum())] + list(-mass[i] * v)
         if lin.implicit_walls:
-            wc = lin.wcols.numpy()[i * lin.k_wall: i * lin.k_wall + lin.wcount.numpy()[i]]
-            wv = lin.wvals.numpy()[i * lin.k_wall: i * lin.k_wall + lin.wcount.numpy()[i]].astype(np.float64)
+            wc, wv = ell_row(lin, wcols, wvals, i, lin.k_wall, wcount[i])
             for b, cib in zip(wc, wv):
-                n = lin.bcount.numpy()[b]
-                fc = lin.bcols.numpy()[b * lin.k_b: b * lin.k_b + n]
-                fw = lin.bvals.numpy()[b * lin.k_b: b * lin.k_b + n].astype(np.float64)
+                n = bcount[b]
+                fc, fw = ell_row(lin, bcols, bvals, b, lin.k_b, n)
                 rows += [i] * n
                 cc += list(fc)
                 data += list(mass[i] * cib * fw)
@@ -43,12 +49,15 @@ def assembled_system(solver):
     return A, b
 
 
-@pytest.mark.parametrize("implicit_walls", [False, True], ids=["cg", "bicgstab"])
-def test_float32_solve_against_float64(implicit_walls):
+@pytest.mark.parametrize("implicit_walls,interleaved", [(False, False), (True, False), (True, True)],
+                         ids=["cg", "bicgstab", "bicgstab_cuda_layout"])
+def test_float32_solve_against_float64(implicit_walls, interleaved):
     L, nu, F = 0.1, 46.45, 8.0  # the source's low viscosity cap in a 10 cm channel
     d = channel(L / 12, L, nu, F, solver={"scheme": "semi_implicit", "c0": 3.0, "dt_max": 1.0,
                                           "linear": {"implicit_walls": implicit_walls}})
     sim = Simulation(scene_from_dict(d), DEVICE)
+    if interleaved:  # CUDA's ELL layout (slot stride N), forced on the CPU: the system read back must be the same
+        sim.solvers["semi_implicit"].linear.ss = sim.model.n
     sim.advance(3)
     solver = sim.solvers["semi_implicit"]
     assert solver.linear.method == ("bicgstab" if implicit_walls else "cg")

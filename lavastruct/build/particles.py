@@ -201,9 +201,11 @@ def order_by_cells(parts: Particles, cell: float) -> None:
     neighbours one cell away in x are a whole y-z plane of the lattice apart (shared/notes/gpu-floor.md: the
     memory order of the particles sets the cost of a pass). Only the order changes. A pair sum walks the hash
     grid's cells in the grid's order and, inside a cell, the points in index order (Warp's stable sort by cell);
-    the sort here is stable, so inside a cell the lattice's relative order, and with it the order of every
-    pair sum, is kept: on the CPU a run is bit-identical to one in lattice order (tests/test_particle_order.py).
-    Done once at build; the fluid's order then drifts as it flows (no periodic re-sort)."""
+    the sort here is stable, so while the particles of a cell all come from one starting cell the order of
+    every pair sum is the lattice order's, and a run on the CPU is bit-identical to one in lattice order. Once
+    particles from different starting cells share a cell, that cell's sums may be added in another order and
+    the runs differ at float32 rounding (tests/test_particle_order.py). Done once at build; the fluid's order
+    then drifts as it flows (no periodic re-sort)."""
     if parts.n == 0:
         return
     # cells on the hash grid's own lattice (wp.HashGrid: floor(x / cell width), origin 0), shifted to >= 0: a
