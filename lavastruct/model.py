@@ -435,10 +435,36 @@ def check_memory(scene, device: str, n: int | None = None) -> dict:
         raise SceneError(f"memory: this scene needs ~{_gib(need_host)} of host memory ({what}), "
                          f"{_gib(host_free)} is available; increase solver.dp, shrink domain or reduce "
                          f"solver.boundary_layers")
+    if est["particles_exact"]:
+        ell_array_limit(scene, est["particles"])
     if not cpu and dev_free is not None and est["particles_exact"] and est["device"] > dev_free:
         raise SceneError(f"memory: this scene needs ~{_gib(est['device'])} of memory on {device} ({what}), "
                          f"{_gib(dev_free)} is free; increase solver.dp or shrink the fluid regions")
     return est
+
+
+#: elements of one Warp array at most (its shape is limited to 2^31 - 1)
+ARRAY_MAX_ELEMENTS = 2**31 - 1
+
+
+def ell_array_limit(scene, n: int) -> None:
+    """Refuse (SceneError) a semi-implicit run whose assembled viscous operator would not fit one Warp array:
+    its ELL rows hold n x neighbour_slots entries (solve/linear.py), 19M particles at h = 1.3 dp. Unlike the
+    neighbour list, which then falls back to the grid query, the assembled rows have no fallback."""
+    from .effects import plan_effects
+    from .errors import SceneError
+    from .solve.linear import neighbour_slots
+
+    s = scene.solver
+    if s.scheme not in ("semi_implicit", "auto") or s.linear.operator != "assembled":
+        return
+    if not plan_effects(scene).has("viscosity.implicit_zago2018"):
+        return
+    slots = neighbour_slots(s.h_factor)
+    if n * slots > ARRAY_MAX_ELEMENTS:
+        raise SceneError(f"solver.linear.operator: the assembled viscous operator of {n:.4g} particles needs "
+                         f"{n * slots:.4g} entries ({slots} a row), more than one array holds ({ARRAY_MAX_ELEMENTS}); "
+                         f'use solver.linear.operator = "matrix_free" (walls lagged, CG) or a larger solver.dp')
 
 
 def kinetic_energy(model: Model, state: State) -> float:

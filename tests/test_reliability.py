@@ -405,6 +405,25 @@ def test_huge_request_refused_quickly(capsys, override):
     assert time.perf_counter() - t0 < 10
 
 
+def test_assembled_operator_beyond_one_array_refused():
+    """The assembled viscous operator holds n x slots ELL entries in one Warp array (2^31 - 1 elements at most,
+    the int32 index range of its kernels); past it the run is refused with the key to change, not overflowed."""
+    from lavastruct.errors import SceneError
+    from lavastruct.model import ARRAY_MAX_ELEMENTS, ell_array_limit
+    from lavastruct.scene.loader import load_scene
+    from lavastruct.solve.linear import neighbour_slots
+
+    scene = load_scene(ROOT / "scenarios" / "dam_break_viscous.toml")
+    slots = neighbour_slots(scene.solver.h_factor)
+    n_max = ARRAY_MAX_ELEMENTS // slots
+    ell_array_limit(scene, n_max)  # fits
+    with pytest.raises(SceneError, match="solver.linear.operator"):
+        ell_array_limit(scene, n_max + 1)
+    ell_array_limit(load_scene(ROOT / "scenarios" / "dam_break_viscous.toml",
+                               ['solver.linear.operator="matrix_free"']), n_max + 1)  # no ELL rows
+    ell_array_limit(load_scene(DAM), n_max + 1)  # explicit: no operator
+
+
 # -- 5. property-based: no mutated shipped scene ends in a traceback ------------------------------------
 SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
 RAW = {p.name: tomllib.loads(p.read_text()) for p in SHIPPED}
