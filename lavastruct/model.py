@@ -449,8 +449,8 @@ ARRAY_MAX_ELEMENTS = 2**31 - 1
 
 def ell_array_limit(scene, n: int) -> None:
     """Refuse (SceneError) a semi-implicit run whose assembled viscous operator would not fit one Warp array:
-    its ELL rows hold n x neighbour_slots entries (solve/linear.py), 19M particles at h = 1.3 dp. Unlike the
-    neighbour list, which then falls back to the grid query, the assembled rows have no fallback."""
+    its ELL rows hold n x neighbour_slots entries (solve/linear.py): 16.7M particles at h = 1.3 dp (128 slots).
+    Unlike the neighbour list, which then falls back to the grid query, the assembled rows have no fallback."""
     from .effects import plan_effects
     from .errors import SceneError
     from .solve.linear import neighbour_slots
