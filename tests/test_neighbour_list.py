@@ -88,17 +88,20 @@ def test_rows_overflowing_the_width_take_the_query_path():
 
 
 def test_cuda_layout_of_the_rows():
-    """The CUDA layout (slot stride N: entry e of row i at i + e N, so neighbouring threads read neighbouring
-    words) indexes the same rows, for the neighbour list and for the viscous operator's ELL rows (fluid rows,
-    their wall entries, the implicit wall mirror's rows): forced on the CPU, the run is bit-identical to the
-    query path in the CPU's row-contiguous layout."""
+    """What CUDA runs differently, forced on the CPU: the CUDA layout (slot stride N: entry e of row i at
+    i + e N, so neighbouring threads read neighbouring words) of the neighbour list and of the viscous
+    operator's ELL rows (fluid rows, their wall entries, the implicit wall mirror's rows), and BiCGSTAB with
+    its scalar steps folded into the vector kernels (bicg_*_fused). The run must be bit-identical to the query
+    path in the CPU's row-contiguous layout with the one-thread scalar kernels."""
     sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "on")
     solver = sim.solvers[sim.scheme]
     nb, lin = solver.nb, solver.linear
     assert (nb.row_stride, nb.slot_stride) == (nb.width, 1)  # the CPU's contiguous rows
     assert lin.ss == 1 and lin.k_wall > 0 and lin.k_b > 0  # implicit walls: all three kinds of ELL rows
+    assert lin.method == "bicgstab" and not lin.fused
     nb.row_stride, nb.slot_stride = 1, sim.model.n
     lin.ss = sim.model.n
+    lin.fused = True
     sim.advance(STEPS)
     assert np.all(nb.count.numpy()[: sim.model.n_fluid] > 0)
     ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "off")

@@ -101,6 +101,12 @@ class ViscousSolver:
                 wp.zeros(n, dtype=wp.vec3, device=dev) for _ in range(6))
             self.sc = wp.zeros(4, dtype=wp.vec3d, device=dev)
         self.acc = wp.zeros((K.N_Q, K.N_SLOTS), dtype=wp.vec3d, device=dev)
+        #: BiCGSTAB with its scalar steps folded into the vector kernels (sph/viscous_implicit.py bicg_*_fused:
+        #: 8 launches an iteration instead of 10), on CUDA, where a one-thread launch costs a full one; the second
+        #: product of an iteration then accumulates into acc_t
+        self.fused = self.method == "bicgstab" and wp.get_device(dev).is_cuda
+        self.acc_t = wp.zeros((K.N_Q, K.N_SLOTS) if self.method == "bicgstab" else (1, 1), dtype=wp.vec3d,
+                              device=dev)
         self.rz = wp.zeros(1, dtype=wp.vec3d, device=dev)
         self.bb = wp.zeros(1, dtype=wp.vec3d, device=dev)
         self.alpha = wp.zeros(1, dtype=wp.vec3d, device=dev)
@@ -123,19 +129,21 @@ class ViscousSolver:
                   outputs=[sb])
 
     # -- one product y = A u, accumulating w . y and y . y ------------------------------------
-    def _apply(self, nb, x, rho, mu, dt, theta, u, w, y):
+    def _apply(self, nb, x, rho, mu, dt, theta, u, w, y, acc=None):
+        """y = A u, accumulating w . y and y . y into ``acc`` (default self.acc)."""
         m = self.model
+        acc = self.acc if acc is None else acc
         if self.operator == "assembled":
             if self.implicit_walls:
                 self.mirror_apply(u, self.sb)
             wp.launch(K.apply_assembled, dim=self.n_rows, device=m.device,
                       inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount,
                               self.k_wall, self.ss, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w],
-                      outputs=[y, self.acc])
+                      outputs=[y, acc])
         else:
             wp.launch(K.apply_matrix_free, dim=m.n, device=m.device,
                       inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, dt, theta,
-                              self.wall_diag, u, w], outputs=[y, self.acc])
+                              self.wall_diag, u, w], outputs=[y, acc])
 
     def solve(self, nb, x, rho, mu, v_known, active, dt, theta, b, u):
         """Solve in place: ``u`` holds the initial guess on entry and the solution on exit.
@@ -203,6 +211,21 @@ class ViscousSolver:
         wp.launch(K.bicg_start, dim=1, device=dev, inputs=[self.acc, self.sc, self.bb],
                   outputs=[self.iters, self.cond, self.best])
 
+        def body_fused():
+            wp.launch(K.bicg_p, dim=self.n_rows, device=dev,
+                      inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
+            self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
+            wp.launch(K.bicg_s_fused, dim=self.n_rows, device=dev,
+                      inputs=[self.acc, self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
+                      outputs=[self.s_, self.shat])
+            self._apply(nb, x, rho, mu, dt, theta, self.shat, self.s_, self.t_, self.acc_t)
+            wp.launch(K.bicg_xr_fused, dim=self.n_rows, device=dev,
+                      inputs=[self.acc_t, self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind,
+                              self.active], outputs=[u, self.r, self.acc])
+            wp.launch(K.bicg_check_fused, dim=1, device=dev,
+                      inputs=[self.acc, self.acc_t, self.sc, self.bb, self.tol, self.max_iter, stag],
+                      outputs=[self.iters, self.cond, self.rel, self.best])
+
         def body():
             wp.launch(K.bicg_p, dim=self.n_rows, device=dev,
                       inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
@@ -219,7 +242,7 @@ class ViscousSolver:
                       inputs=[self.acc, self.sc, self.bb, self.tol, self.max_iter, stag],
                       outputs=[self.iters, self.cond, self.rel, self.best])
 
-        wp.capture_while(self.cond, body)
+        wp.capture_while(self.cond, body_fused if self.fused else body)
 
     def read_history(self) -> np.ndarray:
         """(k, 2) iterations and relative residual of each solve since the last call (host read)."""

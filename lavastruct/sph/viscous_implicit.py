@@ -423,6 +423,16 @@ def slot_sum(acc: wp.array2d(dtype=wp.vec3d), q: int):
 
 
 @wp.func
+def slot_read(acc: wp.array2d(dtype=wp.vec3d), q: int):
+    """The sum of row q's 64 slots, in slot order (slot_sum's value), left in place: what every thread of a
+    fused kernel reads (BiCGSTAB on CUDA), zeroed by a later one-thread kernel."""
+    s = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for k in range(64):
+        s += acc[q, k]
+    return s
+
+
+@wp.func
 def solve_done(worst: wp.float64, it: int, tol: float, max_iter: int, stagnation: int,
                best: wp.array(dtype=wp.float64)):
     """1 when the worst component's relative residual reaches tol, at max_iter, or (stagnation)
@@ -592,16 +602,35 @@ def bicg_p(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.arra
     phat[i] = dinv[i] * pi
 
 
+@wp.func
+def ratio3(a: wp.vec3d, b: wp.vec3d):
+    """a / b per component (0 where b is 0): alpha = rho_new / (rhat . v), omega = (t . s) / (t . t)."""
+    q = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for c in range(3):
+        q[c] = safe_div(a[c], b[c])
+    return q
+
+
 @wp.kernel
 def bicg_alpha(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d)):
     """alpha = rho_new / (rhat . v)."""
     rv = slot_sum(acc, Q_PAP)
     slot_sum(acc, Q_YY)
-    rn = sc[0]
-    al = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    for c in range(3):
-        al[c] = safe_div(rn[c], rv[c])
-    sc[2] = al
+    sc[2] = ratio3(sc[0], rv)
+
+
+@wp.func
+def bicg_s_row(i: int, al: wp.vec3, r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
+               dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+               s_: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3)):
+    """Row i of s = r - alpha v; shat = D^-1 s."""
+    if not is_unknown(i, kind, active):
+        s_[i] = wp.vec3(0.0, 0.0, 0.0)
+        shat[i] = wp.vec3(0.0, 0.0, 0.0)
+        return
+    si = r[i] - wp.cw_mul(al, vv[i])
+    s_[i] = si
+    shat[i] = dinv[i] * si
 
 
 @wp.kernel
@@ -609,14 +638,7 @@ def bicg_s(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.arra
            dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
            s_: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3)):
     """s = r - alpha v; shat = D^-1 s."""
-    i = wp.tid()
-    if not is_unknown(i, kind, active):
-        s_[i] = wp.vec3(0.0, 0.0, 0.0)
-        shat[i] = wp.vec3(0.0, 0.0, 0.0)
-        return
-    si = r[i] - wp.cw_mul(v3(sc[2]), vv[i])
-    s_[i] = si
-    shat[i] = dinv[i] * si
+    bicg_s_row(wp.tid(), v3(sc[2]), r, vv, dinv, kind, active, s_, shat)
 
 
 @wp.kernel
@@ -624,23 +646,17 @@ def bicg_omega(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d)):
     """omega = (t . s) / (t . t)."""
     ts = slot_sum(acc, Q_PAP)
     tt = slot_sum(acc, Q_YY)
-    om = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    for c in range(3):
-        om[c] = safe_div(ts[c], tt[c])
-    sc[3] = om
+    sc[3] = ratio3(ts, tt)
 
 
-@wp.kernel
-def bicg_xr(sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3),
-            s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3),
-            kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3),
-            r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
-    """x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r."""
-    i = wp.tid()
+@wp.func
+def bicg_xr_row(i: int, al: wp.vec3, om: wp.vec3, phat: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3),
+                s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3),
+                kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3),
+                r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """Row i of x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r."""
     if not is_unknown(i, kind, active):
         return
-    al = v3(sc[2])
-    om = v3(sc[3])
     x[i] = x[i] + wp.cw_mul(al, phat[i]) + wp.cw_mul(om, shat[i])
     ri = s_[i] - wp.cw_mul(om, t_[i])
     r[i] = ri
@@ -649,9 +665,18 @@ def bicg_xr(sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3), shat: w
 
 
 @wp.kernel
-def bicg_check(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
-               tol: float, max_iter: int, stagnation: int, iters: wp.array(dtype=wp.int32),
-               cond: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
+def bicg_xr(sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3),
+            s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3),
+            kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3),
+            r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r."""
+    bicg_xr_row(wp.tid(), v3(sc[2]), v3(sc[3]), phat, shat, s_, t_, rhat, kind, active, x, r, acc)
+
+
+@wp.func
+def bicg_finish(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
+                tol: float, max_iter: int, stagnation: int, iters: wp.array(dtype=wp.int32),
+                cond: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
     """rho_old = rho_new; rho_new = rhat . r; stop on tolerance, max_iter, breakdown or stagnation."""
     rhr = slot_sum(acc, Q_RHR)
     rr = slot_sum(acc, Q_RR)
@@ -667,3 +692,60 @@ def bicg_check(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb
     rel[0] = worst
     if solve_done(worst, it, tol, max_iter, stagnation, best) != 0:
         cond[0] = 0
+
+
+@wp.kernel
+def bicg_check(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d),
+               tol: float, max_iter: int, stagnation: int, iters: wp.array(dtype=wp.int32),
+               cond: wp.array(dtype=wp.int32), rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
+    """rho_old = rho_new; rho_new = rhat . r; stop on tolerance, max_iter, breakdown or stagnation."""
+    bicg_finish(acc, sc, bb, tol, max_iter, stagnation, iters, cond, rel, best)
+
+
+# --- BiCGSTAB with the scalar steps folded into the vector kernels (CUDA) ---
+# On a GPU a one-thread launch costs as much as a full one, and at tens of thousands of fluid rows the loop is
+# bound by launches: bicg_s and bicg_xr form alpha and omega themselves, in every thread, from the slots of the
+# product before them (slot_read: the same float64 sums, in the same order, as slot_sum, so the same values),
+# thread 0 keeping them in sc for the later kernels; the second product accumulates into its own array (acc_t)
+# so that the first's slots can stay until bicg_check_fused zeroes both. 8 launches an iteration instead of 10
+# (bicg_alpha and bicg_omega gone). On the CPU each thread's 64-slot sums would cost more than the launches
+# they save, so the CPU keeps the one-thread kernels; forced on the CPU the fused loop is bit-identical.
+
+@wp.kernel
+def bicg_s_fused(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3),
+                 vv: wp.array(dtype=wp.vec3), dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                 active: wp.array(dtype=wp.int32), s_: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3)):
+    """alpha = rho_new / (rhat . v) (bicg_alpha's, from acc's slots; thread 0 keeps it in sc[2]); then bicg_s."""
+    i = wp.tid()
+    al = ratio3(sc[0], slot_read(acc, Q_PAP))
+    if i == 0:
+        sc[2] = al
+    bicg_s_row(i, v3(al), r, vv, dinv, kind, active, s_, shat)
+
+
+@wp.kernel
+def bicg_xr_fused(acc_t: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3),
+                  shat: wp.array(dtype=wp.vec3), s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3),
+                  rhat: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                  x: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+    """omega = (t . s) / (t . t) (bicg_omega's, from acc_t's slots; thread 0 keeps it in sc[3]); then bicg_xr."""
+    i = wp.tid()
+    om = ratio3(slot_read(acc_t, Q_PAP), slot_read(acc_t, Q_YY))
+    if i == 0:
+        sc[3] = om
+    bicg_xr_row(i, v3(sc[2]), v3(om), phat, shat, s_, t_, rhat, kind, active, x, r, acc)
+
+
+@wp.kernel
+def bicg_check_fused(acc: wp.array2d(dtype=wp.vec3d), acc_t: wp.array2d(dtype=wp.vec3d),
+                     sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d), tol: float, max_iter: int,
+                     stagnation: int, iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32),
+                     rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
+    """bicg_check, after zeroing the slots the fused kernels read and left in place."""
+    z = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for k in range(64):
+        acc[Q_PAP, k] = z
+        acc[Q_YY, k] = z
+        acc_t[Q_PAP, k] = z
+        acc_t[Q_YY, k] = z
+    bicg_finish(acc, sc, bb, tol, max_iter, stagnation, iters, cond, rel, best)
