@@ -33,7 +33,7 @@ import numpy as np
 import pytest
 
 from conftest import DEVICE
-from lavastruct.build.particles import build_particles, morton_keys
+from lavastruct.build.particles import build_particles, morton_keys, neighbour_blocks
 from lavastruct.scene.loader import load_scene
 from lavastruct.simulation import Simulation
 
@@ -115,22 +115,11 @@ def test_wall_impact_identical_then_equal_to_rounding():
     assert np.abs(a["body_force"] - b["body_force"]).max() <= tol * f
 
 
-def _blocks_per_fluid_particle(p, radius, block=32):
-    from scipy.spatial import cKDTree
-
-    pairs = cKDTree(p.x).query_pairs(radius, output_type="ndarray")
-    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    fluid = i < p.n_fluid
-    distinct = np.unique(i[fluid].astype(np.int64) * (p.n // block + 1) + j[fluid] // block)
-    return len(distinct) / p.n_fluid
-
-
 def test_cell_order_gathers_from_fewer_blocks():
     pytest.importorskip("scipy")
     dp = 0.016
     blocks = {}
     for order in ("lattice", "cells"):
         sc = _scene("crucible_incline", [f"solver.dp={dp}"], order)
-        blocks[order] = _blocks_per_fluid_particle(build_particles(sc), 2 * sc.solver.h_factor * dp)
+        blocks[order] = neighbour_blocks(build_particles(sc), 2 * sc.solver.h_factor * dp)
     assert blocks["cells"] < 0.9 * blocks["lattice"], blocks

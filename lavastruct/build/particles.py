@@ -220,6 +220,25 @@ def order_by_cells(parts: Particles, cell: float) -> None:
         setattr(parts, name, getattr(parts, name)[perm])
 
 
+def neighbour_blocks(parts: Particles, radius: float, block: int = 32) -> float:
+    """Mean number of distinct blocks of ``block`` consecutive indices among the neighbours (|x_i - x_j| <
+    ``radius`` [m]) of a fluid particle: a proxy for the cache lines a pair kernel's gathers read (a block of
+    32 particles is 384 B of float32 positions), which the memory order sets (order_by_cells). Needs scipy (a
+    k-d tree), an optional dependency (the test and study extras)."""
+    try:
+        from scipy.spatial import cKDTree
+    except ImportError as e:  # pragma: no cover - scipy is in the test extras
+        raise ImportError("neighbour_blocks needs scipy (pip install scipy)") from e
+    if parts.n_fluid == 0:
+        return 0.0
+    pairs = cKDTree(parts.x).query_pairs(radius, output_type="ndarray")
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    fluid = i < parts.n_fluid
+    distinct = np.unique(i[fluid].astype(np.int64) * (parts.n // block + 1) + j[fluid] // block)
+    return len(distinct) / parts.n_fluid
+
+
 def _union_sdf(solids, pts):
     return np.min(np.stack([sd.sdf(pts) for sd in solids], axis=1), axis=1)
 
@@ -251,4 +270,5 @@ def _hydrostatic_boundary(xf, elev_f, xb, up, dp, rho0, gmag, B, gamma, scene):
     return rho0 * (p / B + 1.0) ** (1.0 / gamma)
 
 
-__all__ = ["Particles", "build_particles", "box_sdf", "morton_keys", "order_by_cells", "FLUID", "BOUNDARY"]
+__all__ = ["Particles", "build_particles", "box_sdf", "morton_keys", "neighbour_blocks", "order_by_cells", "FLUID",
+           "BOUNDARY"]
