@@ -10,9 +10,9 @@
 # the cap and on wall_impact (a baseline source tree in $BASE_TREE, default .base: `git archive REV | tar x -C .base`
 # and `echo REV > .base/COMMIT`, carried with the call; with a .mid tree too, "after" is .mid and "now" this tree,
 # with and without its neighbour list), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028 with and without
-# the neighbour list and in lattice order (MIPPS, ms/step vs particles; issue 12), order = the particles' memory
-# order (cells / lattice) on the crucible at the cap (issue 12), tank = the dam break in a tank 1 / 2 / 4 times as
-# long (issue 12), session18 = this tree against b0153a6 (a .pre tree) on the crucible at the cap and the wall. A short call:
+# the neighbour list and in lattice order (MIPPS, ms/step vs particles; issue 12), tank = the dam break in a tank
+# 1 / 2 / 4 times as long (issue 12), session18 = this tree against b0153a6 (a .pre tree), in lattice order and
+# without the list, on the crucible at the cap and the wall (issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -87,29 +87,21 @@ if [ "$part" = scale ]; then
       --out "$OUT/run_crucible_scale_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -4
   done
 fi
-if [ "$part" = order ]; then
-  # issue 12: the particles' memory order (solver.particle_order: cells = Z-order of the 2h cells, lattice = the
-  # build's x-y-z order), semi-implicit and explicit on the crucible at the cap
-  timeout ${ORDER_CAP_TIMEOUT:-240} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 \
-    --dp ${ORDER_DP:-0.008} --set fluid.0.temperature=1100 --steps ${ORDER_STEPS:-60} --warmup 3 --timeout 100 \
-    --variant si_cells=semi_implicit --variant si_lattice=semi_implicit --set 'solver.particle_order="lattice"' \
-    --variant si_cells_nolist=semi_implicit --set 'solver.neighbour_list="off"' \
-    --variant ex_cells=explicit --variant ex_lattice=explicit --set 'solver.particle_order="lattice"' \
-    --out "$OUT/run_crucible_cap_order.json" 2>&1 | grep -v "^Warp\|^Module" | tail -8
-fi
 if [ "$part" = session18 ]; then
   # issue 12: this tree against the start of the 2026-12-18 work ($PRE_TREE, default .pre: `git archive b0153a6
   # lavastruct benchmarks/run.py benchmarks/_common.py scenarios geometry pyproject.toml | tar x -C .pre` and
   # `echo b0153a6 > .pre/COMMIT`, carried with the call): the particles' cell order, the CUDA ELL layout and the
-  # fused BiCGSTAB together, and the order alone (now_lattice), on the crucible at the cap and the coupled wall
+  # fused BiCGSTAB together, the order alone (now_*_lattice) and the list switched off (now_si_nolist), on the
+  # crucible at the cap and the coupled wall
   pre=${PRE_TREE:-.pre}
-  timeout ${S18_CAP_TIMEOUT:-330} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
+  timeout ${S18_CAP_TIMEOUT:-380} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
     --set fluid.0.temperature=1100 --steps ${S18_CAP_STEPS:-60} --warmup 3 --timeout 100 \
     --variant pre_si=semi_implicit --tree "$pre" --variant now_si=semi_implicit \
     --variant now_si_lattice=semi_implicit --set 'solver.particle_order="lattice"' \
+    --variant now_si_nolist=semi_implicit --set 'solver.neighbour_list="off"' \
     --variant pre_ex=explicit --tree "$pre" --variant now_ex=explicit \
     --variant now_ex_lattice=explicit --set 'solver.particle_order="lattice"' \
-    --out "$OUT/run_crucible_cap_session18.json" 2>&1 | grep -v "^Warp\|^Module" | tail -9
+    --out "$OUT/run_crucible_cap_session18.json" 2>&1 | grep -v "^Warp\|^Module" | tail -10
   timeout ${S18_WALL_TIMEOUT:-200} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
     --steps ${S18_WALL_STEPS:-300} --warmup 5 --timeout 80 --variant pre=explicit --tree "$pre" \
     --variant now=explicit --variant now_lattice=explicit --set 'solver.particle_order="lattice"' \

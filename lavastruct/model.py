@@ -456,9 +456,8 @@ def ell_array_limit(scene, n: int) -> None:
     from .solve.linear import neighbour_slots
 
     s = scene.solver
-    if s.scheme not in ("semi_implicit", "auto") or s.linear.operator != "assembled":
-        return
-    if not plan_effects(scene).has("viscosity.implicit_zago2018"):
+    # the effect is active only for a semi-implicit solver (scheme semi_implicit or auto)
+    if s.linear.operator != "assembled" or not plan_effects(scene).has("viscosity.implicit_zago2018"):
         return
     slots = neighbour_slots(s.h_factor)
     if n * slots > ARRAY_MAX_ELEMENTS:

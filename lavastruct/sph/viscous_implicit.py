@@ -414,21 +414,27 @@ def cg_update_p(beta: wp.array(dtype=wp.vec3d), z: wp.array(dtype=wp.vec3), kind
 
 
 @wp.func
-def slot_sum(acc: wp.array2d(dtype=wp.vec3d), q: int):
+def slot_read(acc: wp.array2d(dtype=wp.vec3d), q: int):
+    """The sum of row q's 64 slots, in slot order, left in place (what every thread of a fused BiCGSTAB kernel
+    reads on CUDA)."""
     s = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     for k in range(64):
         s += acc[q, k]
-        acc[q, k] = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     return s
 
 
 @wp.func
-def slot_read(acc: wp.array2d(dtype=wp.vec3d), q: int):
-    """The sum of row q's 64 slots, in slot order (slot_sum's value), left in place: what every thread of a
-    fused kernel reads (BiCGSTAB on CUDA), zeroed by a later one-thread kernel."""
-    s = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+def slot_zero(acc: wp.array2d(dtype=wp.vec3d), q: int):
+    """Row q's 64 slots set to 0, ready for the next accumulation."""
     for k in range(64):
-        s += acc[q, k]
+        acc[q, k] = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+
+
+@wp.func
+def slot_sum(acc: wp.array2d(dtype=wp.vec3d), q: int):
+    """slot_read, then slot_zero: the reduction's value, its slots cleared."""
+    s = slot_read(acc, q)
+    slot_zero(acc, q)
     return s
 
 
@@ -742,10 +748,8 @@ def bicg_check_fused(acc: wp.array2d(dtype=wp.vec3d), acc_t: wp.array2d(dtype=wp
                      stagnation: int, iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32),
                      rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
     """bicg_check, after zeroing the slots the fused kernels read and left in place."""
-    z = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    for k in range(64):
-        acc[Q_PAP, k] = z
-        acc[Q_YY, k] = z
-        acc_t[Q_PAP, k] = z
-        acc_t[Q_YY, k] = z
+    slot_zero(acc, Q_PAP)
+    slot_zero(acc, Q_YY)
+    slot_zero(acc_t, Q_PAP)
+    slot_zero(acc_t, Q_YY)
     bicg_finish(acc, sc, bb, tol, max_iter, stagnation, iters, cond, rel, best)
