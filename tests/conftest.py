@@ -12,6 +12,9 @@ wp.config.log_level = wp.LOG_WARNING if hasattr(wp, "LOG_WARNING") else wp.confi
 wp.init()
 
 DEVICE = os.environ.get("LAVASTRUCT_TEST_DEVICE", "cpu")
+# one thread per run (solver.cpu_threads = 0 resolves through this): pytest-xdist already runs a worker process
+# per core; tests/test_cpu_threads.py sets the threads it tests in the scene (subprocesses inherit the variable)
+os.environ.setdefault("LAVASTRUCT_CPU_THREADS", "1")
 
 
 def merge(base: dict, extra: dict) -> dict:

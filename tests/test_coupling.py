@@ -153,6 +153,7 @@ def test_momentum_bookkeeping(scheme):
     from lavastruct.coupling import kernels as CK
     from lavastruct.sph import fluid as F
     from lavastruct.sph.neighbours import query_only
+    from lavastruct.sph.rows import make_rows
 
     dp = 0.01
     L = 12 * dp
@@ -201,7 +202,7 @@ def test_momentum_bookkeeping(scheme):
         rates = F.make_fluid_rates(True, int(m.params.diffusion), False, bool(m.dynamic_boundary))
         wp.launch(rates, dim=m.n, device=m.device,
                   inputs=[nb, m.params, st.x, st.v, st.rho, st.p, m.mass, m.kind, active, sim.work.mu, m.v_wall,
-                          m.body_start, solver.wet], outputs=[a, drho, dtt])
+                          m.body_start, solver.wet], outputs=[a, drho, dtt, make_rows(m.n, 0, 1)])
         return (mass[:, None] * a.numpy()[:nf].astype(np.float64)).sum(0)
 
     act = st.active.numpy()

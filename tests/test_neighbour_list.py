@@ -101,6 +101,7 @@ def test_cuda_layout_of_the_rows():
     assert lin.method == "bicgstab" and not lin.fused
     nb.row_stride, nb.slot_stride = 1, sim.model.n
     lin.ss = sim.model.n
+    lin.ss_b = sim.model.n_boundary
     lin.fused = True
     sim.advance(STEPS)
     assert np.all(nb.count.numpy()[: sim.model.n_fluid] > 0)

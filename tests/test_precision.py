@@ -12,10 +12,11 @@ from lavastruct.scene import scene_from_dict
 from lavastruct.simulation import Simulation
 
 
-def ell_row(lin, cols, vals, r, width, c):
+def ell_row(cols, vals, r, width, c, ss):
     """Entries (columns, values) 0..c-1 of ELL row r of ``width`` slots in the solver's layout (slot stride
-    lin.ss: 1 = row-contiguous, the CPU's; N = interleaved, CUDA's; sph/viscous_implicit.py ell_row_stride)."""
-    k = r * (width if lin.ss == 1 else 1) + np.arange(c) * lin.ss
+    ss: 1 = row-contiguous, the CPU's; the row count = interleaved, CUDA's; sph/viscous_implicit.py
+    ell_row_stride)."""
+    k = r * (width if ss == 1 else 1) + np.arange(c) * ss
     return cols[k], vals[k]
 
 
@@ -29,18 +30,22 @@ def assembled_system(solver):
     wcols, wvals, wcount = lin.wcols.numpy(), lin.wvals.numpy().astype(np.float64), lin.wcount.numpy()
     bcols, bvals, bcount = lin.bcols.numpy(), lin.bvals.numpy().astype(np.float64), lin.bcount.numpy()
     wd = lin.wall_diag.numpy().astype(np.float64)
+    # the mirror row of wall particle b is row t of its place in wet_rows (viscous_implicit.wall_mirror_assemble)
+    wet = lin.wet_rows.numpy()[: lin.n_wet.numpy()[0]]
+    mirror_row = {int(b): t for t, b in enumerate(wet)}
     rows, cc, data = [], [], []
     for i in range(nf):
         k = count[i]
-        c, v = ell_row(lin, cols, vals, i, lin.k_max, k)
+        c, v = ell_row(cols, vals, i, lin.k_max, k, lin.ss)
         rows += [i] * (k + 1)
         cc += [i] + list(c)
         data += [mass[i] * (1.0 + wd[i] + v.sum())] + list(-mass[i] * v)
         if lin.implicit_walls:
-            wc, wv = ell_row(lin, wcols, wvals, i, lin.k_wall, wcount[i])
+            wc, wv = ell_row(wcols, wvals, i, lin.k_wall, wcount[i], lin.ss)
             for b, cib in zip(wc, wv):
-                n = bcount[b]
-                fc, fw = ell_row(lin, bcols, bvals, b, lin.k_b, n)
+                t = mirror_row[int(b)]
+                n = bcount[t]
+                fc, fw = ell_row(bcols, bvals, t, lin.k_b, n, lin.ss_b)
                 rows += [i] * n
                 cc += list(fc)
                 data += list(mass[i] * cib * fw)
@@ -58,6 +63,7 @@ def test_float32_solve_against_float64(implicit_walls, interleaved):
     sim = Simulation(scene_from_dict(d), DEVICE)
     if interleaved:  # CUDA's ELL layout (slot stride N), forced on the CPU: the system read back must be the same
         sim.solvers["semi_implicit"].linear.ss = sim.model.n
+        sim.solvers["semi_implicit"].linear.ss_b = sim.model.n_boundary
     sim.advance(3)
     solver = sim.solvers["semi_implicit"]
     assert solver.linear.method == ("bicgstab" if implicit_walls else "cg")

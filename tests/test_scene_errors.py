@@ -27,6 +27,8 @@ CASES = [
     ("non-positive spacing", GOOD.replace("dp = 0.01", "dp = -0.01"), "solver.dp: expected a value > 0"),
     ("bad choice", GOOD.replace('scheme = "explicit"', 'scheme = "magic"'),
      "solver.scheme: expected one of 'explicit', 'semi_implicit', 'auto'"),
+    ("thread count", GOOD.replace('scheme = "explicit"', 'scheme = "explicit"\ncpu_threads = 3'),
+     "solver.cpu_threads: expected one of 0, 1, 2, 4, 8, got 3"),
     ("missing mesh", GOOD + '\n[[boundary]]\ntype = "mesh"\nfile = "no_such_wall.stl"\n',
      "boundary[1].file: mesh file 'no_such_wall.stl' not found"),
     ("short vector", GOOD.replace("lo = [0.0, 0.0, 0.0]\nhi = [0.6", "lo = [0.0, 0.0]\nhi = [0.6"),

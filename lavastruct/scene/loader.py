@@ -466,5 +466,5 @@ def schema_rows(cls=S.Scene, prefix: str = ""):
             tname = f"list[{args[0].__name__}]"
         doc = f.metadata.get("doc", "")
         if f.metadata.get("choices"):
-            doc += " (one of: " + ", ".join(f.metadata["choices"]) + ")"
+            doc += " (one of: " + ", ".join(map(str, f.metadata["choices"])) + ")"
         yield (key, tname, f.metadata.get("unit", ""), default, doc)

@@ -129,6 +129,11 @@ class SolverConfig:
                                     "neighbour passes (the semi-implicit viscous operator, heat transfer, a yield "
                                     "stress), off for the explicit step of an isothermal Newtonian fluid, whose "
                                     "two passes did not pay for the list on the CPU")
+    cpu_threads: int = param(0, choices=(0, 1, 2, 4, 8),
+                             doc="threads of a CPU run's neighbour passes and Krylov products, each launch split "
+                                 "in interleaved blocks of rows (same results: each row computed alike, the "
+                                 "reductions in the same order); 0 = auto: $LAVASTRUCT_CPU_THREADS, else the "
+                                 "usable cores (at most 8) rounded down to a power of two; ignored on CUDA")
     particle_order: str = param("cells", choices=("cells", "lattice"),
                                 doc="memory order of the particles, set once at build: cells = the fluid and the "
                                     "boundary each sorted by the Z-order of their 2h cells, so that neighbours "

@@ -32,6 +32,7 @@ from ..sph import fluid as F
 from ..sph import neighbours as N
 from . import initial_guess as G
 from .linear import ViscousSolver, neighbour_slots
+from .threads import Private, RowLauncher, resolve_threads
 
 log = logging.getLogger("lavastruct")
 
@@ -108,6 +109,8 @@ class _Base:
         self.extensions = list(extensions)
         s = model.scene.solver
         self.cfl = s.cfl
+        #: the neighbour passes' launches: one per pass, or one per CPU thread (solve/threads.py, solver.cpu_threads)
+        self.rows = RowLauncher(model.device, resolve_threads(s.cpu_threads))
         self.grid = wp.HashGrid(*hash_grid_dims(model.scene), device=model.device)
         # hash cell width 2h: 1.6x faster than h on an H100 (shared/notes/gpu-floor.md), and
         # faster on the CPU too (measured 14 vs 19 ms for a rates pass of a 1.3k-particle channel)
@@ -157,29 +160,28 @@ class _Base:
             self.wet.zero_()
         if self.nb.on:
             # one query per particle and stage; the fluid's also marks the wet boundary (mark_wet's rule)
-            wp.launch(N.make_neighbour_list(bool(self.skip_dry)), dim=m.n, device=m.device,
-                      inputs=[self.nb, m.params, x, m.kind, active, self.wet])
+            self.rows.launch(N.make_neighbour_list(bool(self.skip_dry)), m.n,
+                             inputs=[self.nb, m.params, x, m.kind, active, self.wet])
             if m.n_boundary:
-                wp.launch(N.neighbour_list_solid, dim=m.n, device=m.device,
-                          inputs=[self.nb, m.params, x, m.kind, self.wet, m.body_start])
+                self.rows.launch(N.neighbour_list_solid, m.n, inputs=[self.nb, m.params, x, m.kind, self.wet,
+                                                                      m.body_start])
         elif self.skip_dry:
             wp.launch(F.mark_wet, dim=m.n, device=m.device,
                       inputs=[self.nb, m.params, x, m.kind, active, WET_REACH * m.support], outputs=[self.wet])
         if self.boundary_pass:
             # specialised per scene: dummy pressure, no-slip rule, bodies (absent terms are not compiled)
             boundary_state = F.make_boundary_state(bool(self.dummy), int(self.noslip), m.n_body_particles > 0)
-            wp.launch(boundary_state, dim=m.n, device=m.device,
-                      inputs=[self.nb, m.params, x, v, rho, p, m.kind, active, m.v_wall, m.wall_nd,
-                              m.body_start, self.wet])
+            self.rows.launch(boundary_state, m.n, inputs=[self.nb, m.params, x, v, rho, p, m.kind, active, m.v_wall,
+                                                          m.wall_nd, m.body_start, self.wet])
         for e in self.extensions:
             e.before_rates(self, stage)
         # specialised per scene and stage: viscosity, diffusion model, dt terms, dynamic boundary
         fluid_rates = F.make_fluid_rates(bool(include_viscosity), int(m.params.diffusion), bool(want_dt),
                                          bool(m.dynamic_boundary))
-        wp.launch(fluid_rates, dim=m.n, device=m.device,
-                  inputs=[self.nb, m.params, x, v, rho, p, m.mass, m.kind, active, w.mu, m.v_wall,
-                          m.body_start, self.wet],
-                  outputs=[w.a, w.drho, w.dt_terms])
+        self.rows.launch(fluid_rates, m.n,
+                         inputs=[self.nb, m.params, x, v, rho, p, m.mass, m.kind, active, w.mu, m.v_wall,
+                                 m.body_start, self.wet],
+                         outputs=[w.a, w.drho, Private(w.dt_terms, "min")])
         for e in self.extensions:
             e.after_rates(self, stage)
 
@@ -268,7 +270,7 @@ class SemiImplicitSolver(_Base):
     def __init__(self, model, work, extensions=(), state=None):
         """``state``: the State at t = 0 (the first previous velocity of the extrapolated guess)."""
         super().__init__(model, work, extensions)
-        self.linear = ViscousSolver(model, model.scene.solver.linear, wet=self.wet)
+        self.linear = ViscousSolver(model, model.scene.solver.linear, wet=self.wet, rows=self.rows)
         self.v_new = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.rhs = wp.zeros(model.n, dtype=wp.vec3, device=model.device)
         self.viscous = model.plan.has("viscosity.morris1997")

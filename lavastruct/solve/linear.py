@@ -15,6 +15,7 @@ import warp as wp
 
 from ..effects import implicit_walls
 from ..sph import viscous_implicit as K
+from .threads import Private, RowLauncher, host_count
 
 EPS32 = float(np.finfo(np.float32).eps)
 
@@ -47,10 +48,12 @@ class ViscousSolver:
     ``solve`` only launches kernels.
     """
 
-    def __init__(self, model, cfg, wet=None):
+    def __init__(self, model, cfg, wet=None, rows=None):
         dev = model.device
         n = model.n
         self.model = model
+        #: launches of the row kernels (solve/threads.py): split over CPU threads, one launch on CUDA
+        self.rows = rows if rows is not None else RowLauncher(dev)
         #: the rows the unknown-only kernels are launched over: the fluid rows [0, n_fluid) (the model's
         #: layout, fluid first), so the Krylov loop's cost follows the fluid, not the boundary; the boundary
         #: rows of the Krylov vectors are never written and stay zero from allocation
@@ -81,7 +84,12 @@ class ViscousSolver:
         z = lambda k, dt: wp.zeros(max(k, 1), dtype=dt, device=dev)  # noqa: E731
         self.cols, self.vals = z(n * self.k_max, wp.int32), z(n * self.k_max, float)
         self.wcols, self.wvals, self.wcount = z(n * self.k_wall, wp.int32), z(n * self.k_wall, float), z(n, wp.int32)
-        self.bcols, self.bvals, self.bcount = z(n * self.k_b, wp.int32), z(n * self.k_b, float), z(n, wp.int32)
+        #: the implicit wall mirror's rows, one per wet wall particle (row t for wet_rows[t]): n_boundary rows,
+        #: slot stride ss_b (1 on the CPU, n_boundary on CUDA)
+        nbr = max(model.n_boundary, 1)
+        self.ss_b = nbr if wp.get_device(dev).is_cuda else 1
+        self.bcols, self.bvals = z(nbr * self.k_b, wp.int32), z(nbr * self.k_b, float)
+        self.bcount = z(nbr if self.implicit_walls else 1, wp.int32)
         #: int32 (n_boundary,) the wet wall rows of the last assembly, the first n_wet of them (implicit walls)
         self.wet_rows = z(model.n_boundary if self.implicit_walls else 1, wp.int32)
         self.n_wet = z(1, wp.int32)
@@ -124,9 +132,13 @@ class ViscousSolver:
     def mirror_apply(self, u, sb):
         """sb = s_b(u) = sum_f w_bf u_f of the wet wall particles (the implicit mirror of the last assembly)."""
         m = self.model
-        wp.launch(K.wall_mirror_apply, dim=max(m.n_boundary, 1), device=m.device,
-                  inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, self.ss, u],
-                  outputs=[sb])
+        # over the wet rows only where their count is free to read (CPU: the dry threads cost 40% of a product
+        # of dam_break_viscous), else over every boundary row, bounded on the device
+        n_wet = host_count(self.n_wet)
+        self.rows.launch(K.wall_mirror_apply, max(m.n_boundary, 1) if n_wet is None else n_wet,
+                         inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, self.ss_b,
+                                 u],
+                         outputs=[sb])
 
     # -- one product y = A u, accumulating w . y and y . y ------------------------------------
     def _apply(self, nb, x, rho, mu, dt, theta, u, w, y, acc=None):
@@ -136,10 +148,11 @@ class ViscousSolver:
         if self.operator == "assembled":
             if self.implicit_walls:
                 self.mirror_apply(u, self.sb)
-            wp.launch(K.apply_assembled, dim=self.n_rows, device=m.device,
-                      inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount,
-                              self.k_wall, self.ss, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w],
-                      outputs=[y, acc])
+            self.rows.launch(K.apply_assembled, self.n_rows,
+                             inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals,
+                                     self.wcount, self.k_wall, self.ss, self.sb, self.wall_diag, m.mass, m.kind,
+                                     self.active, u, w],
+                             outputs=[y, acc])
         else:
             wp.launch(K.apply_matrix_free, dim=m.n, device=m.device,
                       inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, dt, theta,
@@ -162,15 +175,15 @@ class ViscousSolver:
             self.n_wet.zero_()
             wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev,
                       inputs=[nb, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
-                              self.k_b, self.ss],
+                              self.k_b, self.ss_b],
                       outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow, self.wet, self.wet_rows,
                                self.n_wet])
             v_known = self.known
-        wp.launch(K.assemble_viscous, dim=m.n, device=dev,
-                  inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,
-                          self.k_max, self.k_wall, self.ss],
-                  outputs=[self.cols, self.vals, self.count, self.wcols, self.wvals, self.wcount, self.wall_diag,
-                           self.wall_rhs, self.dinv, self.overflow])
+        self.rows.launch(K.assemble_viscous, m.n,
+                         inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,
+                                 self.k_max, self.k_wall, self.ss],
+                         outputs=[self.cols, self.vals, self.count, self.wcols, self.wvals, self.wcount,
+                                  self.wall_diag, self.wall_rhs, self.dinv, Private(self.overflow, "sum")])
         self._apply(nb, x, rho, mu, dt, theta, u, u, self.ap)
         self.acc.zero_()
         stag = 1 if self.stagnation else 0
@@ -205,15 +218,14 @@ class ViscousSolver:
 
     def _bicgstab(self, nb, x, rho, mu, dt, theta, b, u, stag):
         m, dev = self.model, self.model.device
-        wp.launch(K.bicg_init, dim=self.n_rows, device=dev,
-                  inputs=[b, self.wall_rhs, m.mass, m.kind, self.active, self.ap],
-                  outputs=[self.r, self.rhat, self.p, self.vv, self.acc])
+        self.rows.launch(K.bicg_init, self.n_rows, inputs=[b, self.wall_rhs, m.mass, m.kind, self.active, self.ap],
+                         outputs=[self.r, self.rhat, self.p, self.vv, self.acc], vector=True)
         wp.launch(K.bicg_start, dim=1, device=dev, inputs=[self.acc, self.sc, self.bb],
                   outputs=[self.iters, self.cond, self.best])
 
         def body_fused():
-            wp.launch(K.bicg_p, dim=self.n_rows, device=dev,
-                      inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
+            self.rows.launch(K.bicg_p, self.n_rows, inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
+                             outputs=[self.p, self.phat], vector=True)
             self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
             wp.launch(K.bicg_s_fused, dim=self.n_rows, device=dev,
                       inputs=[self.acc, self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
@@ -227,17 +239,17 @@ class ViscousSolver:
                       outputs=[self.iters, self.cond, self.rel, self.best])
 
         def body():
-            wp.launch(K.bicg_p, dim=self.n_rows, device=dev,
-                      inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.p, self.phat])
+            self.rows.launch(K.bicg_p, self.n_rows, inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
+                             outputs=[self.p, self.phat], vector=True)
             self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
             wp.launch(K.bicg_alpha, dim=1, device=dev, inputs=[self.acc, self.sc])
-            wp.launch(K.bicg_s, dim=self.n_rows, device=dev,
-                      inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active], outputs=[self.s_, self.shat])
+            self.rows.launch(K.bicg_s, self.n_rows, inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
+                             outputs=[self.s_, self.shat], vector=True)
             self._apply(nb, x, rho, mu, dt, theta, self.shat, self.s_, self.t_)
             wp.launch(K.bicg_omega, dim=1, device=dev, inputs=[self.acc, self.sc])
-            wp.launch(K.bicg_xr, dim=self.n_rows, device=dev,
-                      inputs=[self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind, self.active],
-                      outputs=[u, self.r, self.acc])
+            self.rows.launch(K.bicg_xr, self.n_rows,
+                             inputs=[self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind, self.active],
+                             outputs=[u, self.r, self.acc], vector=True)
             wp.launch(K.bicg_check, dim=1, device=dev,
                       inputs=[self.acc, self.sc, self.bb, self.tol, self.max_iter, stag],
                       outputs=[self.iters, self.cond, self.rel, self.best])

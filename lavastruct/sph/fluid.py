@@ -24,6 +24,7 @@ from .kernels import (BOUNDARY, DIFFUSION_FOURTAKAS, DIFFUSION_NONE, FLUID, SphP
                       wendland_f, wendland_w)
 from .neighbours import (Neighbours, ShepardSums, active_fluid, make_neighbour_sum, neighbour_pair, pair_within,
                          particle_fields, solid, wrap_periodic)
+from .rows import Rows, row_of
 
 BoundaryStateFields = particle_fields("rho", "p", "v")
 MarkWetFields = particle_fields()
@@ -65,7 +66,8 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
     def boundary_state(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                        rho: wp.array(dtype=float), p: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                        active: wp.array(dtype=wp.int32), v_wall: wp.array(dtype=wp.vec3),
-                       wall_nd: wp.array(dtype=wp.vec4), body_start: int, wet: wp.array(dtype=wp.int32)):
+                       wall_nd: wp.array(dtype=wp.vec4), body_start: int, wet: wp.array(dtype=wp.int32),
+                       rows: Rows):
         """What the fluid sees at boundary particle i, from its fluid neighbours f (Shepard weights W_if).
 
         Pressure (dummy particles, Adami, Hu & Adams 2012, eqs. 27-28, wall acceleration a_w = 0):
@@ -85,9 +87,12 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
             those fluid particles above it (d_f = n_i . (x_f - x_i) - d_i), ratio capped at 4
             (kernels.mirror_height, kernels.mirror_ratio).
         Writes only boundary entries and reads only fluid ones, so it runs in place. A dry particle
-        (wet[i] = 0, mark_wet: no fluid within the support) takes the no-neighbour values directly."""
-        tid = wp.tid()
-        i = wp.hash_grid_point_id(nb.grid, tid)
+        (wet[i] = 0, mark_wet: no fluid within the support) takes the no-neighbour values directly. A row
+        launch (sph/rows.py) over the grid's order."""
+        t = row_of(rows, wp.tid())
+        if t < 0:
+            return
+        i = wp.hash_grid_point_id(nb.grid, t)
         if kind[i] != BOUNDARY:
             return
         dummy = wp.static(bool(dummy_pressure))
@@ -228,7 +233,8 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
                     rho: wp.array(dtype=float), p: wp.array(dtype=float), mass: wp.array(dtype=float),
                     kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), mu: wp.array(dtype=float),
                     v_wall: wp.array(dtype=wp.vec3), body_start: int, wet: wp.array(dtype=wp.int32),
-                    a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), dt_terms: wp.array(dtype=float)):
+                    a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float), dt_terms: wp.array(dtype=float),
+                    rows: Rows):
         """Density rate and acceleration of every fluid particle (and the density rate of dynamic
         boundary particles of static walls, Crespo et al. 2007; rows from body_start are rigid-body
         particles, whose pressure boundary_state sets every stage, so they are skipped).
@@ -239,9 +245,12 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
                   removes the hydrostatic part, Fourtakas et al. 2019 eq. 14)
         a_i = g - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - [sum_j K_ij (v_i - v_j)]  (Morris 1997)
         A dry boundary particle (wet[i] = 0: no fluid within the support, mark_wet) has no pair term:
-        drho = 0 without its neighbour loop."""
-        tid = wp.tid()
-        i = wp.hash_grid_point_id(nb.grid, tid)
+        drho = 0 without its neighbour loop. A row launch (sph/rows.py) over the grid's order; dt_terms is
+        private to the part (solve/threads.py Private, minima)."""
+        t = row_of(rows, wp.tid())
+        if t < 0:
+            return
+        i = wp.hash_grid_point_id(nb.grid, t)
         ki = kind[i]
         skip = active[i] == 0
         if ki != FLUID:

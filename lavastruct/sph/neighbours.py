@@ -50,6 +50,7 @@ from typing import Any
 import warp as wp
 
 from .kernels import FLUID, SphParams
+from .rows import Rows, row_of
 
 
 @wp.func
@@ -267,9 +268,13 @@ def make_neighbour_list(mark: bool):
 
     @wp.kernel(module="unique", name="neighbour_list")
     def neighbour_list(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
-                       active: wp.array(dtype=wp.int32), wet: wp.array(dtype=wp.int32)):
-        tid = wp.tid()
-        i = wp.hash_grid_point_id(nb.grid, tid)
+                       active: wp.array(dtype=wp.int32), wet: wp.array(dtype=wp.int32), rows: Rows):
+        # a row launch (sph/rows.py) over the grid's order: row i and its count are its own; wet[j] = 1 is the
+        # same store from every thread that makes it
+        t = row_of(rows, wp.tid())
+        if t < 0:
+            return
+        i = wp.hash_grid_point_id(nb.grid, t)
         if kind[i] != FLUID:
             return
         if active[i] == 0:
@@ -282,12 +287,15 @@ def make_neighbour_list(mark: bool):
 
 @wp.kernel
 def neighbour_list_solid(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
-                         wet: wp.array(dtype=wp.int32), body_start: int):
+                         wet: wp.array(dtype=wp.int32), body_start: int, rows: Rows):
     """The list rows of the boundary particles that sum over neighbours this stage: the wet ones (wet[i] != 0,
     after ``neighbour_list`` marked them; all when the scene does not skip dry ones) and the body particles
-    (rows from body_start); the others get count -1 (a kernel that still sums for them queries the grid)."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(nb.grid, tid)
+    (rows from body_start); the others get count -1 (a kernel that still sums for them queries the grid). A row
+    launch (sph/rows.py) over the grid's order."""
+    t = row_of(rows, wp.tid())
+    if t < 0:
+        return
+    i = wp.hash_grid_point_id(nb.grid, t)
     if kind[i] == FLUID:
         return
     if wet[i] == 0 and i < body_start:

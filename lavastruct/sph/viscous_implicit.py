@@ -26,6 +26,7 @@ from .kernels import FLUID, SphParams, mirror_height, mirror_ratio, morris_coeff
     wendland_w
 from .neighbours import (Neighbours, ShepardSums, active_any, active_fluid,
                          make_neighbour_sum, neighbour_pair, particle_fields)
+from .rows import Rows, row_of
 
 N_SLOTS = 64
 Q_PAP = wp.constant(0)
@@ -136,16 +137,19 @@ def assemble_viscous(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), r
                      count: wp.array(dtype=wp.int32), wcols: wp.array(dtype=wp.int32),
                      wvals: wp.array(dtype=float), wcount: wp.array(dtype=wp.int32), wall_diag: wp.array(dtype=float),
                      wall_rhs: wp.array(dtype=wp.vec3), dinv: wp.array(dtype=float),
-                     overflow: wp.array(dtype=wp.int32)):
+                     overflow: wp.array(dtype=wp.int32), rows: Rows):
     """Rows of the operator for fluid particle i (ELL layout with k_max slots if store != 0, slot stride ss:
     ell_row_stride),
     its wall terms and its Jacobi preconditioner 1 / (m_i (1 + theta dt sum_j K_ij)).
 
     ``v`` holds the known part of each wall particle's velocity: the stage's wall velocity
     (lagged walls) or (1 + r_b) v_wall (implicit mirrored walls, then k_wall > 0 and the wall
-    coefficients are stored in wcols/wvals so the operator can add sum_b c_ib s_b(u))."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(nb.grid, tid)
+    coefficients are stored in wcols/wvals so the operator can add sum_b c_ib s_b(u)). A row launch
+    (sph/rows.py) over the grid's order; ``overflow`` is a private count (solve/threads.py Private)."""
+    t = row_of(rows, wp.tid())
+    if t < 0:
+        return
+    i = wp.hash_grid_point_id(nb.grid, t)
     if not is_unknown(i, kind, active):
         count[i] = 0
         wall_diag[i] = 0.0
@@ -181,14 +185,14 @@ def accumulate_apply(acc: wp.array2d(dtype=wp.vec3d), i: int, w: wp.vec3, y: wp.
 
 @wp.struct
 class WallMirrorArgs:
-    """What wall_mirror_assemble's pair term reads and writes besides the particle fields: the row of wall
-    particle b (the weights W_bf of its fluid neighbours, normalised after the loop; k_b slots, slot stride
-    ss), and b's normal and depth (wall_nd[b])."""
+    """What wall_mirror_assemble's pair term reads and writes besides the particle fields: the mirror row
+    ``row`` of wall particle b (the weights W_bf of its fluid neighbours, normalised after the loop; k_b slots,
+    slot stride ss), and b's normal and depth (wall_nd[b])."""
 
     bcols: wp.array(dtype=wp.int32)
     bvals: wp.array(dtype=float)
     overflow: wp.array(dtype=wp.int32)
-    b: int
+    row: int
     k_b: int
     ss: int
     nd: wp.vec4
@@ -200,7 +204,7 @@ def wall_mirror_pair(P: SphParams, pf: WallMirrorFields, a: WallMirrorArgs, s: S
     w = wendland_w(wp.sqrt(r2), P.h, P.alpha_d)
     s.sw += w
     s.sdw += w * mirror_height(wp.vec3(a.nd[0], a.nd[1], a.nd[2]), a.nd[3], rbj)
-    s.n = row_append(a.bcols, a.bvals, a.overflow, a.b, a.k_b, a.ss, s.n, j, w)
+    s.n = row_append(a.bcols, a.bvals, a.overflow, a.row, a.k_b, a.ss, s.n, j, w)
     return s
 
 
@@ -223,53 +227,70 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
     non-symmetric (BiCGSTAB). A dry wall particle (``wet`` 0: no fluid within the support, fluid.mark_wet
     of the same stage) takes the no-neighbour values directly: no entry, known_b = v_wall. The wet ones are
     listed in wet_rows[:n_wet] (n_wet zeroed before; in the order the threads reach them), the rows
-    ``wall_mirror_apply`` computes: every wall particle within the support of a fluid particle is among them."""
+    ``wall_mirror_apply`` computes: every wall particle within the support of a fluid particle is among them.
+    The mirror row of the t-th wet particle is row t (bcount[t], bcols/bvals at t: ell_row_stride with the
+    mirror's slot stride ss, n_boundary on CUDA): the product reads its rows in order, one after the other,
+    where rows at the scattered b left the CPU waiting on memory (0.81 ms against 0.3 ms a product, measured
+    on dam_break_viscous: 4,782 rows of 16 entries)."""
     tid = wp.tid()
     b = wp.hash_grid_point_id(nb.grid, tid)
     if kind[b] == FLUID:
-        bcount[b] = 0
         return
     if wet[b] == 0:
-        bcount[b] = 0
         known[b] = v_wall[b]
         return
-    wet_rows[wp.atomic_add(n_wet, 0, 1)] = b
+    t = wp.atomic_add(n_wet, 0, 1)
+    wet_rows[t] = b
     nd = wall_nd[b]
-    args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, b=b, k_b=k_b, ss=ss, nd=nd)
+    args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, row=t, k_b=k_b, ss=ss, nd=nd)
     s = _wall_mirror_sums(nb, P, WallMirrorFields(x=x, kind=kind, active=active), b, x[b], P.support, args,
                           ShepardSums())
     sw = s.sw
     n = wp.min(s.n, k_b)
-    bcount[b] = n
+    bcount[t] = n
     ratio = float(1.0)
     if noslip == 2:
         ratio = mirror_ratio(nd[3], sw, s.sdw)
     if sw > 0.0:
-        base = b * ell_row_stride(k_b, ss)
+        base = t * ell_row_stride(k_b, ss)
         for e in range(n):
             bvals[base + e * ss] = bvals[base + e * ss] * ratio / sw
         known[b] = (1.0 + ratio) * v_wall[b]
     else:
-        bcount[b] = 0
+        bcount[t] = 0
         known[b] = v_wall[b]
 
 
 @wp.kernel
 def wall_mirror_apply(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=wp.int32),
                       bcols: wp.array(dtype=wp.int32), bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
-                      k_b: int, ss: int, u: wp.array(dtype=wp.vec3), sb: wp.array(dtype=wp.vec3)):
-    """s_b = sum_f w_bf u_f for the wet wall particles b = wet_rows[t], t < n_wet (wall_mirror_assemble), launched
-    over the boundary rows: the dry ones, which no fluid row reads, cost one comparison each. Each s_b is its own
-    sum, so the order of wet_rows changes nothing."""
-    t = wp.tid()
-    if t >= n_wet[0]:
+                      k_b: int, ss: int, u: wp.array(dtype=wp.vec3), sb: wp.array(dtype=wp.vec3), rows: Rows):
+    """s_b = sum_f w_bf u_f for the wet wall particles b = wet_rows[t], t < n_wet, from mirror row t
+    (wall_mirror_assemble), launched over the boundary rows: the dry ones, which no fluid row reads, cost one
+    comparison each. Each s_b is its own sum, so the order of wet_rows changes nothing. A row launch
+    (sph/rows.py) over t."""
+    t = row_of(rows, wp.tid())
+    if t < 0 or t >= n_wet[0]:
         return
     b = wet_rows[t]
-    acc = wp.vec3(0.0, 0.0, 0.0)
-    base = b * ell_row_stride(k_b, ss)
-    for e in range(bcount[b]):
-        acc += bvals[base + e * ss] * u[bcols[base + e * ss]]
-    sb[b] = acc
+    # four partial sums, as in apply_assembled (one float32 chain runs at the add latency)
+    s0 = wp.vec3(0.0, 0.0, 0.0)
+    s1 = wp.vec3(0.0, 0.0, 0.0)
+    s2 = wp.vec3(0.0, 0.0, 0.0)
+    s3 = wp.vec3(0.0, 0.0, 0.0)
+    base = t * ell_row_stride(k_b, ss)
+    c = bcount[t]
+    quads = c / 4
+    for q in range(quads):
+        k = base + 4 * q * ss
+        s0 += bvals[k] * u[bcols[k]]
+        s1 += bvals[k + ss] * u[bcols[k + ss]]
+        s2 += bvals[k + 2 * ss] * u[bcols[k + 2 * ss]]
+        s3 += bvals[k + 3 * ss] * u[bcols[k + 3 * ss]]
+    for e in range(4 * quads, c):
+        k = base + e * ss
+        s0 += bvals[k] * u[bcols[k]]
+    sb[b] = (s0 + s1) + (s2 + s3)
 
 
 @wp.kernel
@@ -278,10 +299,13 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
                     wcount: wp.array(dtype=wp.int32), k_wall: int, ss: int, sb: wp.array(dtype=wp.vec3),
                     wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float),
                     kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3),
-                    w: wp.array(dtype=wp.vec3), y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
+                    w: wp.array(dtype=wp.vec3), y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d),
+                    rows: Rows):
     """y = A u from the stored rows (slot stride ss: ell_row_stride) (+ sum_b c_ib s_b for implicit walls);
-    accumulates w . y and y . y."""
-    i = wp.tid()
+    accumulates w . y and y . y. A row launch (sph/rows.py)."""
+    i = row_of(rows, wp.tid())
+    if i < 0:
+        return
     if not is_unknown(i, kind, active):
         y[i] = wp.vec3(0.0, 0.0, 0.0)
         return
@@ -539,9 +563,11 @@ def v3(a: wp.vec3d):
 def bicg_init(b: wp.array(dtype=wp.vec3), wall_rhs: wp.array(dtype=wp.vec3), mass: wp.array(dtype=float),
               kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), ax: wp.array(dtype=wp.vec3),
               r: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3), p: wp.array(dtype=wp.vec3),
-              vv: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
-    """r = rhat = m (b + wall_rhs) - A x0; p = v = 0; accumulates rhat.r and |rhs|^2."""
-    i = wp.tid()
+              vv: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), rows: Rows):
+    """r = rhat = m (b + wall_rhs) - A x0; p = v = 0; accumulates rhat.r and |rhs|^2. A row launch."""
+    i = row_of(rows, wp.tid())
+    if i < 0:
+        return
     z = wp.vec3(0.0, 0.0, 0.0)
     p[i] = z
     vv[i] = z
@@ -596,10 +622,13 @@ def bicg_beta(sc: wp.array(dtype=wp.vec3d)):
 @wp.kernel
 def bicg_p(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
            dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
-           p: wp.array(dtype=wp.vec3), phat: wp.array(dtype=wp.vec3)):
+           p: wp.array(dtype=wp.vec3), phat: wp.array(dtype=wp.vec3), rows: Rows):
     """p = r + beta (p - omega v); phat = D^-1 p. Every thread forms beta from the four scalars itself (the
-    same float64 operations, so the same value): no one-thread launch before this one in each iteration."""
-    i = wp.tid()
+    same float64 operations, so the same value): no one-thread launch before this one in each iteration.
+    A row launch (sph/rows.py)."""
+    i = row_of(rows, wp.tid())
+    if i < 0:
+        return
     if not is_unknown(i, kind, active):
         phat[i] = wp.vec3(0.0, 0.0, 0.0)
         return
@@ -642,9 +671,11 @@ def bicg_s_row(i: int, al: wp.vec3, r: wp.array(dtype=wp.vec3), vv: wp.array(dty
 @wp.kernel
 def bicg_s(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
            dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
-           s_: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3)):
-    """s = r - alpha v; shat = D^-1 s."""
-    bicg_s_row(wp.tid(), v3(sc[2]), r, vv, dinv, kind, active, s_, shat)
+           s_: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3), rows: Rows):
+    """s = r - alpha v; shat = D^-1 s. A row launch (sph/rows.py)."""
+    i = row_of(rows, wp.tid())
+    if i >= 0:
+        bicg_s_row(i, v3(sc[2]), r, vv, dinv, kind, active, s_, shat)
 
 
 @wp.kernel
@@ -674,9 +705,11 @@ def bicg_xr_row(i: int, al: wp.vec3, om: wp.vec3, phat: wp.array(dtype=wp.vec3),
 def bicg_xr(sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3),
             s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3),
             kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3),
-            r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
-    """x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r."""
-    bicg_xr_row(wp.tid(), v3(sc[2]), v3(sc[3]), phat, shat, s_, t_, rhat, kind, active, x, r, acc)
+            r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), rows: Rows):
+    """x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r. A row launch (sph/rows.py)."""
+    i = row_of(rows, wp.tid())
+    if i >= 0:
+        bicg_xr_row(i, v3(sc[2]), v3(sc[3]), phat, shat, s_, t_, rhat, kind, active, x, r, acc)
 
 
 @wp.func

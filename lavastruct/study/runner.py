@@ -202,7 +202,12 @@ def open_client(workers: int, scheduler: str | None, device: str):
     if device.startswith("cuda"):
         cluster = gpu_cluster(gpu_worker_env(gpu_ids(device), os.environ.get("CUDA_VISIBLE_DEVICES")))
         return Client(cluster), "cuda:0"
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, **quiet)
+    # the cores shared among the member processes: each member's CPU launches get cores // workers threads
+    # (solve/threads.py), unless the variable is set already
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    threads = os.environ.get("LAVASTRUCT_CPU_THREADS") or str(max(1, cores // max(workers, 1)))
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           env={"LAVASTRUCT_CPU_THREADS": threads}, **quiet)
     return Client(cluster), device
 
 
