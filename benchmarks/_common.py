@@ -41,6 +41,7 @@ METRIC_DEFINITIONS = {
     "cg_iterations_per_step": "Krylov (CG or BiCGSTAB) iterations summed over the step's solves, per timed step",
     "wet_boundary": "boundary particles with fluid within the kernel support (solver wet mask, "
                     "solver.skip_dry_boundary); the others skip their neighbour loops",
+    "cpu_threads": "threads of the CPU row launches (solver.cpu_threads resolved; solve/threads.py); 1 on CUDA",
     "peak_gpu_mem_bytes": "warp.get_mempool_used_mem_high(device): high-water mark of the CUDA memory pool "
                           "of the process (null on the CPU)",
     "gpu_process_mem_mib": "nvidia-smi --query-compute-apps used_memory of this process at the end (context "
@@ -253,6 +254,9 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
                dt_limits=dict(zip(("dt", "acceleration", "sound", "viscous", "thermal"),
                                   map(float, sim.work.dt_log.numpy()))),
                kinetic_energy_J=kinetic_energy(m, sim.state))
+    # threads of the CPU row launches (solve/threads.py; 1 on CUDA and in trees before them)
+    launchers = [getattr(s, "rows", None) for s in getattr(sim, "solvers", {}).values()]
+    out["cpu_threads"] = max((r.parts for r in launchers if r is not None), default=1)
     if lin:
         solves = lin["solves"] - lin0.get("solves", 0)
         its = lin["iterations"] - lin0.get("iterations", 0)

@@ -15,7 +15,9 @@ graphs, solver.dt_hold = "auto" is off: a coupled step reads dt on the host ever
 Kernel times. CUDA: Warp's activity timing (wp.timing_begin(wp.TIMING_ALL) / wp.timing_end), the GPU time
 of every kernel, builtin kernel (hash grid, scan, sort), memcpy and memset, in a second pass over --steps
 more steps (the first pass, without activity timing, gives the step's wall time). CPU: the wall time of
-every wp.launch call (synchronous on the CPU; Warp's per-launch argument packing is included), of
+every wp.launch call (synchronous on the CPU; Warp's per-launch argument packing is included; the CPU runs on
+one thread unless --set solver.cpu_threads=N is given, as the row launches split over threads re-issue
+recorded launches that no wp.launch wrapper sees, and their parts overlap in time: solve/threads.py), of
 HashGrid.build, Mesh.refit, wp.copy and array zero_/fill_/assign, in the same pass as the step's wall time.
 The row "(host: Python, launch overhead, syncs)" is step wall time minus the summed times above.
 
@@ -234,6 +236,8 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"), help="directory, or a .json file")
     ap.add_argument("--tag", default="")
     a = ap.parse_args(argv)
+    if not any(o.startswith("solver.cpu_threads") for o in a.set):
+        a.set.append("solver.cpu_threads=1")  # per-kernel CPU times are those of one thread (module docstring)
 
     dev = init_warp(a.device)
     import warp as wp

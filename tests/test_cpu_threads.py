@@ -7,6 +7,7 @@ the order of every reduction's additions, so a run on 2 or 4 threads must be bit
     ``test_parts_cover_each_row_once_and_own_their_slots``, on the real wp.func, for every part count;
   * a fold into a shared array that loses updates (Warp's CPU atomics are plain read-modify-writes):
     ``test_private_minimum_and_count_are_exact``;
+  * a recorded launch re-issued with stale arguments: ``test_recorded_launches_follow_their_arguments``;
   * a kernel of the step that writes another row's data: the whole-run comparisons, on a semi-implicit
     scene with implicit no-slip walls (BiCGSTAB and the wall mirror), a coupled wall of Newton tiles and a
     lava scene with heat. The vector kernels' split threshold is lowered so that they split too.
@@ -85,6 +86,36 @@ def test_private_minimum_and_count_are_exact(parts):
         launcher.launch(fold_rows, n, inputs=[vals], outputs=[T.Private(lo, "min"), T.Private(count, "sum")])
         assert count.numpy()[0] == n
         assert lo.numpy()[0] == np.float32(0.25)
+
+
+@wp.struct
+class Scale:
+    k: float
+
+
+@wp.kernel
+def scaled_rows(s: Scale, out: wp.array(dtype=float), rows: Rows):
+    i = row_of(rows, wp.tid())
+    if i >= 0:
+        out[i] = s.k * float(i)
+
+
+def test_recorded_launches_follow_their_arguments():
+    """The parts' launches are recorded once and re-issued (solve/threads.py): another output array must get its
+    own record (keying arrays by anything less fails this), and a changed struct value must be seen (Warp's
+    record holds the struct's live ctypes object; the key's struct bytes make a new record anyway)."""
+    n = 4096
+    launcher = T.RowLauncher("cpu", 2)
+    s = Scale()
+    s.k = 1.0
+    a = wp.zeros(n, dtype=float, device="cpu")
+    b = wp.zeros(n, dtype=float, device="cpu")
+    launcher.launch(scaled_rows, n, inputs=[s], outputs=[a])
+    s.k = 2.0
+    launcher.launch(scaled_rows, n, inputs=[s], outputs=[a])
+    launcher.launch(scaled_rows, n, inputs=[s], outputs=[b])
+    assert np.array_equal(a.numpy(), 2.0 * np.arange(n, dtype=np.float32))
+    assert np.array_equal(b.numpy(), a.numpy())
 
 
 def test_thread_count_resolution(monkeypatch):

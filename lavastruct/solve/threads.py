@@ -19,7 +19,6 @@ else the usable cores, at most 8, rounded down to a power of two). Parts must di
 from __future__ import annotations
 
 import ctypes
-import functools
 import os
 import queue
 import threading
@@ -128,7 +127,10 @@ class RowLauncher:
             raise ValueError(f"cpu threads must divide {SLOTS}, got {self.parts}")
         self._rows: dict = {}
         self._scratch: dict = {}
-        self._warm: set = set()
+        #: recorded launches of the parts, by kernel, rows and arguments (_key): a re-issued ``Launch`` costs
+        #: ~8 us of host work under the GIL, a wp.launch of an 18-argument kernel ~45 us (measured), and two
+        #: parts pay it one after the other
+        self._cmds: dict = {}
 
     def rows(self, n: int, part: int = 0, parts: int = 1):
         key = (n, part, parts)
@@ -155,6 +157,19 @@ class RowLauncher:
             out.append(a)
         return out
 
+    @staticmethod
+    def _key(a):
+        """What a recorded launch depends on of argument a: an array's identity and data pointer, a struct's
+        packed bytes (its arrays' pointers and its values), a scalar's type and value."""
+        if isinstance(a, Private):
+            a = a.array
+        if isinstance(a, wp.array):
+            return (id(a), a.ptr)
+        ct = getattr(a, "_ctype", None)
+        if ct is not None:
+            return (id(a), bytes(ct))
+        return (type(a), a)
+
     def launch(self, kernel, n: int, inputs, outputs=(), vector: bool = False):
         """kernel over rows [0, n): ``inputs`` and ``outputs`` as for wp.launch, the Rows argument appended; one
         launch below MIN_ROWS_PAIRS rows (MIN_ROWS_VECTOR for a ``vector`` kernel, one without a neighbour loop)."""
@@ -162,30 +177,31 @@ class RowLauncher:
             wp.launch(kernel, dim=n, device=self.device, inputs=self._args(inputs, 0),
                       outputs=self._args(outputs, 0) + [self.rows(n)])
             return
-        dim = part_dim(n, self.parts)
-
-        def part(w):
-            wp.launch(kernel, dim=dim, device=self.device, inputs=self._args(inputs, w),
-                      outputs=self._args(outputs, w) + [self.rows(n, w, self.parts)])
-
-        if kernel not in self._warm:  # the first launch loads the module: from this thread, one part at a time
-            for w in range(self.parts):
-                part(w)
-            self._warm.add(kernel)
-        else:
-            workers = _workers(self.parts - 1)
-            for w, worker in enumerate(workers, start=1):
-                worker.jobs.put(functools.partial(part, w))
-            error = None
-            try:
-                part(0)
-            except BaseException as e:
-                error = e
-            for worker in workers:
-                e = worker.done.get()
-                error = error or e
-            if error is not None:
-                raise error
+        key = (kernel, n, tuple(self._key(a) for a in inputs), tuple(self._key(a) for a in outputs))
+        entry = self._cmds.get(key)
+        if entry is None:  # recorded here, in this thread (which also loads the kernel's module)
+            dim = part_dim(n, self.parts)
+            cmds = [wp.launch(kernel, dim=dim, device=self.device, inputs=self._args(inputs, w),
+                              outputs=self._args(outputs, w) + [self.rows(n, w, self.parts)], record_cmd=True)
+                    for w in range(self.parts)]
+            if len(self._cmds) >= 1024:  # a caller passing new arrays every time: start again
+                self._cmds.clear()
+            # the arguments are kept with the commands, so that their ids are not reused while recorded
+            entry = self._cmds[key] = (cmds, (list(inputs), list(outputs)))
+        cmds = entry[0]
+        workers = _workers(self.parts - 1)
+        for w, worker in enumerate(workers, start=1):
+            worker.jobs.put(cmds[w].launch)
+        error = None
+        try:
+            cmds[0].launch()
+        except BaseException as e:
+            error = e
+        for worker in workers:
+            e = worker.done.get()
+            error = error or e
+        if error is not None:
+            raise error
         for a in list(inputs) + list(outputs):
             if isinstance(a, Private):
                 fold = fold_min if a.op == "min" else fold_sum_int
