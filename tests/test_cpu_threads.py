@@ -152,6 +152,8 @@ def _run(name, overrides, threads, steps):
     ("dam_break_viscous", ["solver.dp=0.04"], 15),              # semi-implicit, implicit walls, BiCGSTAB
     ("wall_impact_small", [], 20),                              # explicit, Newton tiles
     ("crucible_incline", ["solver.dp=0.03", "fluid.0.temperature=1100"], 8),  # lava: VFT, heat, semi-implicit
+    ("crucible_incline", ["solver.dp=0.03", 'material.viscosity.yield_law="bingham"',
+                          "material.viscosity.yield_stress=50.0", "solver.scheme=\"explicit\""], 8),  # yield stress
 ])
 def test_threaded_run_is_bit_identical(monkeypatch, name, overrides, steps):
     monkeypatch.setattr(T, "MIN_ROWS_VECTOR", 64)  # split the Krylov vector kernels too

@@ -21,6 +21,7 @@ import warp as wp
 
 from ..model import constant_viscosity
 from ..solve.integrators import Extension
+from ..solve.threads import Private
 from ..sph.kernels import lattice_gradient_factor
 from . import cooling_radiation_convection as cool
 from . import heat_cleary_monaghan1999 as cond
@@ -101,18 +102,19 @@ class HeatExtension(Extension):
         active = solver.state_in.active
         T = stage_temperature(solver, stage)
         if self.conduction:
-            wp.launch(cond.heat_wall_temperature, dim=m.n, device=m.device,
-                      inputs=[solver.nb, m.params, x, m.kind, active, self.mode, m.wall_nd, self.T_fixed,
-                              solver.wet], outputs=[T])
-            wp.launch(cond.heat_conduction_cleary_monaghan1999, dim=m.n, device=m.device,
-                      inputs=[solver.nb, m.params, x, rho, m.mass, m.kind, active, self.mode, T, self.k,
-                              self.rhoc, h.cp, self.vol_solid, 1 if stage == 0 else 0],
-                      outputs=[w.extra["dTdt"], w.dt_terms])
+            solver.rows.launch(cond.heat_wall_temperature, m.n,
+                               inputs=[solver.nb, m.params, x, m.kind, active, self.mode, m.wall_nd, self.T_fixed,
+                                       solver.wet], outputs=[T])
+            solver.rows.launch(cond.heat_conduction_cleary_monaghan1999, m.n,
+                               inputs=[solver.nb, m.params, x, rho, m.mass, m.kind, active, self.mode, T, self.k,
+                                       self.rhoc, h.cp, self.vol_solid, 1 if stage == 0 else 0],
+                               outputs=[w.extra["dTdt"], Private(w.dt_terms, "min")])
         if self.cooling:
-            wp.launch(cool.heat_surface_cooling, dim=m.n, device=m.device,
-                      inputs=[solver.nb, m.params, x, rho, m.mass, m.kind, active, T, h.cp, self.vol_solid,
-                              self.c_cut, self.inv_s_lat, h.emissivity, h.h_c, h.T_air, 1 if self.conduction else 0],
-                      outputs=[w.extra["surface_area"], w.extra["dTdt"]])
+            solver.rows.launch(cool.heat_surface_cooling, m.n,
+                               inputs=[solver.nb, m.params, x, rho, m.mass, m.kind, active, T, h.cp, self.vol_solid,
+                                       self.c_cut, self.inv_s_lat, h.emissivity, h.h_c, h.T_air,
+                                       1 if self.conduction else 0],
+                               outputs=[w.extra["surface_area"], w.extra["dTdt"]])
 
     def predict(self, solver):
         if self.conduction or self.cooling:
@@ -191,8 +193,9 @@ class YieldViscosity(Extension):
         x, v, rho, p = solver.stage_arrays(stage)
         gd = w.extra["strain_rate"]
         T = stage_temperature(solver, stage) if self.per_particle else None
-        wp.launch(yield_papanastasiou1987.rheology_strain_rate, dim=m.n, device=m.device,
-                  inputs=[solver.nb, m.params, x, v, rho, m.mass, m.kind, solver.state_in.active], outputs=[gd])
+        solver.rows.launch(yield_papanastasiou1987.rheology_strain_rate, m.n,
+                           inputs=[solver.nb, m.params, x, v, rho, m.mass, m.kind, solver.state_in.active],
+                           outputs=[gd])
         wp.launch(yield_papanastasiou1987.rheology_papanastasiou1987, dim=m.n, device=m.device,
                   inputs=[gd, m.kind, *self.args, T, *self.law_args], outputs=[w.mu])
 

@@ -23,6 +23,7 @@ from ..effects import Effect
 from ..sph.kernels import FLUID, SphParams, mirror_height, mirror_ratio, wendland_f, wendland_w
 from ..sph.neighbours import (Neighbours, ShepardSums, active_any, active_fluid, make_neighbour_sum, neighbour_pair,
                               particle_fields)
+from ..sph.rows import Rows, row_of
 
 #: Effect ``heat.conduction_cleary_monaghan1999`` (step hooks: extension.py HeatExtension, after the mirrored
 #: temperature of fixed-temperature solids, kernel heat_wall_temperature).
@@ -85,10 +86,12 @@ def heat_conduction_cleary_monaghan1999(nb: Neighbours, P: SphParams, x: wp.arra
                                         mode: wp.array(dtype=wp.int32), T: wp.array(dtype=float),
                                         k_th: wp.array(dtype=float), rhoc_solid: wp.array(dtype=float),
                                         cp_fluid: float, vol_solid: float, want_dt: int,
-                                        dTdt: wp.array(dtype=float), dt_terms: wp.array(dtype=float)):
+                                        dTdt: wp.array(dtype=float), dt_terms: wp.array(dtype=float), rows: Rows):
     """dTdt_i from conduction (overwrites dTdt); dt_terms[3] <- min (rho c) h^2 / k at want_dt."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(nb.grid, tid)
+    t = row_of(rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
+    if t < 0:
+        return
+    i = wp.hash_grid_point_id(nb.grid, t)
     mi = mode[i]
     if active[i] == 0 or mi == MODE_FIXED:
         dTdt[i] = 0.0
@@ -122,7 +125,7 @@ _wall_temperature_sums = make_neighbour_sum(wall_temperature_pair, active_fluid,
 def heat_wall_temperature(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
                           active: wp.array(dtype=wp.int32), mode: wp.array(dtype=wp.int32),
                           wall_nd: wp.array(dtype=wp.vec4), T_fixed: wp.array(dtype=float),
-                          wet: wp.array(dtype=wp.int32), T: wp.array(dtype=float)):
+                          wet: wp.array(dtype=wp.int32), T: wp.array(dtype=float), rows: Rows):
     """Temperature a fixed-temperature solid particle i shows the fluid (Dirichlet T = T_w on the
     solid surface): the fluid temperature mirrored through the surface, as Morris, Fox & Zhu
     (1997, sec. 3) do for the no-slip velocity,
@@ -133,8 +136,10 @@ def heat_wall_temperature(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec
     dp/2, 18% of T0 - Ts at 2.5 s in tests/test_lava_heat.py). T_i = T_w with no fluid nearby.
     Writes only fixed-solid entries, reads only fluid ones. A dry particle (``wet`` 0: no fluid within
     the support, fluid.mark_wet of the same stage) takes T_w directly, without its neighbour loop."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(nb.grid, tid)
+    t = row_of(rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
+    if t < 0:
+        return
+    i = wp.hash_grid_point_id(nb.grid, t)
     if mode[i] != MODE_FIXED:
         return
     if wet[i] == 0:

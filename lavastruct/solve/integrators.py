@@ -166,8 +166,8 @@ class _Base:
                 self.rows.launch(N.neighbour_list_solid, m.n, inputs=[self.nb, m.params, x, m.kind, self.wet,
                                                                       m.body_start])
         elif self.skip_dry:
-            wp.launch(F.mark_wet, dim=m.n, device=m.device,
-                      inputs=[self.nb, m.params, x, m.kind, active, WET_REACH * m.support], outputs=[self.wet])
+            self.rows.launch(F.mark_wet, m.n, inputs=[self.nb, m.params, x, m.kind, active, WET_REACH * m.support],
+                             outputs=[self.wet])
         if self.boundary_pass:
             # specialised per scene: dummy pressure, no-slip rule, bodies (absent terms are not compiled)
             boundary_state = F.make_boundary_state(bool(self.dummy), int(self.noslip), m.n_body_particles > 0)

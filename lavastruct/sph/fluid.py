@@ -143,14 +143,17 @@ _mark_wet = make_neighbour_sum(mark_wet_pair, solid, pair_within)
 
 @wp.kernel
 def mark_wet(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32),
-             active: wp.array(dtype=wp.int32), reach: float, wet: wp.array(dtype=wp.int32)):
+             active: wp.array(dtype=wp.int32), reach: float, wet: wp.array(dtype=wp.int32), rows: Rows):
     """wet[j] = 1 for every non-fluid particle j within ``reach`` of an active fluid particle (wet must
     be zeroed before; fluid rows are left as they are). reach = support (1 + 1e-4): a particle left dry
     has no fluid within the support however the pair distance rounds, so skipping its neighbour loops
     (boundary_state, fluid_rates) changes no result. One loop over the fluid particles: the cost
-    follows the wetted boundary, not the whole boundary (issue 12)."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(nb.grid, tid)
+    follows the wetted boundary, not the whole boundary (issue 12). A row launch (sph/rows.py) over the grid's
+    order: wet[j] = 1 is the same store from every thread that makes it."""
+    t = row_of(rows, wp.tid())
+    if t < 0:
+        return
+    i = wp.hash_grid_point_id(nb.grid, t)
     if kind[i] != FLUID or active[i] == 0:
         return
     _mark_wet(nb, P, MarkWetFields(x=x, kind=kind, active=active), i, x[i], reach, wet, int(0))
