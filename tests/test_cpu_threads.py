@@ -8,13 +8,16 @@ the order of every reduction's additions, so a run on 2 or 4 threads must be bit
   * a fold into a shared array that loses updates (Warp's CPU atomics are plain read-modify-writes):
     ``test_private_minimum_and_count_are_exact``;
   * a recorded launch re-issued with stale arguments: ``test_recorded_launches_follow_their_arguments``;
-  * a kernel of the step that writes another row's data: the whole-run comparisons, on a semi-implicit
+  * a kernel of the step that reads or writes another row's data: the whole-run comparisons (which cannot see
+    the order of a Krylov slot's additions: float64 sums of float32 products come out the same in any order,
+    so slot ownership is the mapping test's), on a semi-implicit
     scene with implicit no-slip walls (BiCGSTAB and the wall mirror), a coupled wall of Newton tiles and a
     lava scene with heat. The vector kernels' split threshold is lowered so that they split too.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -73,49 +76,108 @@ def fold_rows(vals: wp.array(dtype=float), lo: wp.array(dtype=float), count: wp.
 
 
 @pytest.mark.parametrize("parts", [2, 4])
-def test_private_minimum_and_count_are_exact(parts):
-    n = 200_000  # long enough for the parts to overlap in time
+def test_private_minimum_and_count_are_exact(monkeypatch, parts):
+    """Each part folds into an array of its own (what the launches are given, checked directly: a lost update
+    of a shared array needs the parts to overlap in time, which a loaded machine may not show), and the folds
+    give the exact minimum and count, the minimum lying in the last part's rows."""
+    n = 200_000
     rng = np.random.default_rng(1)
     v = rng.random(n).astype(np.float32) + 1.0
-    v[123_457] = 0.25
+    last = SLOTS - 1  # row 63 belongs to the last part
+    v[last] = 0.25
     vals = wp.array(v, dtype=float, device="cpu")
     launcher = T.RowLauncher("cpu", parts)
+    given = []
+    real = wp.launch
+
+    def spy(kernel, *args, **kwargs):
+        if kernel is fold_rows:
+            given.append(kwargs["outputs"][:2])
+        return real(kernel, *args, **kwargs)
+
+    monkeypatch.setattr(wp, "launch", spy)
     for repeat in range(3):  # the scratch copies are reset by the fold
         lo = wp.full(1, 1.0e30, dtype=float, device="cpu")
         count = wp.zeros(1, dtype=wp.int32, device="cpu")
+        given.clear()
         launcher.launch(fold_rows, n, inputs=[vals], outputs=[T.Private(lo, "min"), T.Private(count, "sum")])
+        assert len(given) == parts  # recorded: one launch per part
+        assert given[0][0] is lo and given[0][1] is count
+        ptrs = {(g[0].ptr, g[1].ptr) for g in given}
+        assert len(ptrs) == parts, "every part writes its own copy"
         assert count.numpy()[0] == n
         assert lo.numpy()[0] == np.float32(0.25)
 
 
-@wp.struct
-class Scale:
-    k: float
+@wp.kernel
+def scaled_rows(k: float, out: wp.array(dtype=float), rows: Rows):
+    i = row_of(rows, wp.tid())
+    if i >= 0:
+        out[i] = k * float(i)
 
 
 @wp.kernel
-def scaled_rows(s: Scale, out: wp.array(dtype=float), rows: Rows):
+def shifted_rows(shift: wp.vec3, out: wp.array(dtype=float), rows: Rows):
     i = row_of(rows, wp.tid())
     if i >= 0:
-        out[i] = s.k * float(i)
+        out[i] = float(i) + shift[0]
 
 
 def test_recorded_launches_follow_their_arguments():
-    """The parts' launches are recorded once and re-issued (solve/threads.py): another output array must get its
-    own record (keying arrays by anything less fails this), and a changed struct value must be seen (Warp's
-    record holds the struct's live ctypes object; the key's struct bytes make a new record anyway)."""
+    """The parts' launches are recorded once and re-issued (solve/threads.py): another scalar value or another
+    output array must get a record of its own (a key that leaves either out fails this), and an argument the
+    key cannot hash (a vector) is launched without a record."""
     n = 4096
     launcher = T.RowLauncher("cpu", 2)
-    s = Scale()
-    s.k = 1.0
     a = wp.zeros(n, dtype=float, device="cpu")
     b = wp.zeros(n, dtype=float, device="cpu")
-    launcher.launch(scaled_rows, n, inputs=[s], outputs=[a])
-    s.k = 2.0
-    launcher.launch(scaled_rows, n, inputs=[s], outputs=[a])
-    launcher.launch(scaled_rows, n, inputs=[s], outputs=[b])
+    launcher.launch(scaled_rows, n, inputs=[1.0], outputs=[a])
+    launcher.launch(scaled_rows, n, inputs=[2.0], outputs=[a])
+    launcher.launch(scaled_rows, n, inputs=[2.0], outputs=[b])
     assert np.array_equal(a.numpy(), 2.0 * np.arange(n, dtype=np.float32))
     assert np.array_equal(b.numpy(), a.numpy())
+    for shift in (1.0, 3.0):
+        launcher.launch(shifted_rows, n, inputs=[wp.vec3(shift, 0.0, 0.0)], outputs=[b])
+        assert np.array_equal(b.numpy(), np.arange(n, dtype=np.float32) + shift)
+
+
+class _InterruptOnce:
+    """A worker's report queue whose first get() raises, as a Ctrl-C during the wait would."""
+
+    def __init__(self, queue):
+        self.queue, self.armed = queue, True
+
+    def get(self):
+        if self.armed:
+            self.armed = False
+            raise KeyboardInterrupt
+        return self.queue.get()
+
+    def put(self, item):
+        self.queue.put(item)
+
+
+def test_an_interrupt_leaves_the_workers_in_step():
+    """Interrupted while waiting for its workers, a launch still takes every report: the next launch must wait
+    for its own parts (taking the stale report would return with rows still unwritten)."""
+    n = 200_000
+    launcher = T.RowLauncher("cpu", 2)
+    out = wp.zeros(n, dtype=float, device="cpu")
+    launcher.launch(scaled_rows, n, inputs=[1.0], outputs=[out])  # records, starts the worker
+    worker = T._workers(1)[0]
+    real = worker.done
+    worker.done = _InterruptOnce(real)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            launcher.launch(scaled_rows, n, inputs=[1.0], outputs=[out])
+    finally:
+        worker.done = real
+    time.sleep(0.2)  # the worker's part (~1 ms) has reported by now
+    assert real.empty(), "a report left behind would end the next launch before its parts"
+    for k in (2.0, 3.0):
+        launcher.launch(scaled_rows, n, inputs=[k], outputs=[out])
+        assert real.empty()
+        assert np.array_equal(out.numpy(), k * np.arange(n, dtype=np.float32))
 
 
 def test_thread_count_resolution(monkeypatch):

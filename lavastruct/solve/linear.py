@@ -135,7 +135,10 @@ class ViscousSolver:
         # over the wet rows only where their count is free to read (CPU: the dry threads cost 40% of a product
         # of dam_break_viscous), else over every boundary row, bounded on the device
         n_wet = host_count(self.n_wet)
-        self.rows.launch(K.wall_mirror_apply, max(m.n_boundary, 1) if n_wet is None else n_wet,
+        # rounded up to 512 rows (the kernel bounds t < n_wet itself), so that the recorded launches of a few
+        # row counts serve a whole run (solve/threads.py)
+        nb = max(m.n_boundary, 1)
+        self.rows.launch(K.wall_mirror_apply, nb if n_wet is None else min(nb, -(-n_wet // 512) * 512),
                          inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, self.ss_b,
                                  u],
                          outputs=[sb])

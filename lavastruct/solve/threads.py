@@ -18,6 +18,7 @@ else the usable cores, at most 8, rounded down to a power of two). Parts must di
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import os
 import queue
@@ -28,6 +29,8 @@ import warp as wp
 from ..sph.rows import SLOTS, make_rows, part_dim
 
 MAX_THREADS = 8
+#: recorded launches kept per launcher (a step records about 20; a caller passing new arrays evicts the oldest)
+CACHE = 256
 #: rows below which a launch stays whole: each part costs Warp's per-launch host work (~20-40 us on the CPU,
 #: under the GIL) and a hand-off to a worker, more than the split saves for a short launch. A neighbour pass
 #: costs ~0.1-0.3 us a row (split from 512 rows), a vector update of the Krylov loop ~10 ns (split from 4096
@@ -105,6 +108,16 @@ class _Worker:
 _local = threading.local()
 
 
+def _forget_workers():
+    """In a forked child the worker threads are gone (only the forking thread survives): start afresh."""
+    global _local
+    _local = threading.local()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_workers)
+
+
 def _workers(k: int) -> tuple:
     """k worker threads for the launches of the calling thread, shared by all its launchers (they launch one
     after the other; a launcher used from two threads at once, as by runs in threads of one process, would mix
@@ -127,10 +140,10 @@ class RowLauncher:
             raise ValueError(f"cpu threads must divide {SLOTS}, got {self.parts}")
         self._rows: dict = {}
         self._scratch: dict = {}
-        #: recorded launches of the parts, by kernel, rows and arguments (_key): a re-issued ``Launch`` costs
-        #: ~8 us of host work under the GIL, a wp.launch of an 18-argument kernel ~45 us (measured), and two
-        #: parts pay it one after the other
-        self._cmds: dict = {}
+        #: recorded launches of the parts, by kernel, rows and arguments (_key), the CACHE most recently used:
+        #: a re-issued ``Launch`` costs ~8 us of host work under the GIL, a wp.launch of an 18-argument kernel
+        #: ~45 us (measured), and two parts pay it one after the other
+        self._cmds: collections.OrderedDict = collections.OrderedDict()
 
     def rows(self, n: int, part: int = 0, parts: int = 1):
         key = (n, part, parts)
@@ -159,16 +172,21 @@ class RowLauncher:
 
     @staticmethod
     def _key(a):
-        """What a recorded launch depends on of argument a: an array's identity and data pointer, a struct's
-        packed bytes (its arrays' pointers and its values), a scalar's type and value."""
+        """What a recorded launch depends on of argument a: an array's identity and data pointer (and for a
+        Private one its fold), a struct's packed bytes (its arrays' pointers and its values), a float's bits, an
+        int's or bool's type and value. None for anything else (a vector, a list): that launch is not recorded."""
         if isinstance(a, Private):
-            a = a.array
+            return ("private", a.op, id(a.array), a.array.ptr)
         if isinstance(a, wp.array):
             return (id(a), a.ptr)
         ct = getattr(a, "_ctype", None)
         if ct is not None:
             return (id(a), bytes(ct))
-        return (type(a), a)
+        if isinstance(a, float):
+            return (float, a.hex())  # -0.0 is not 0.0
+        if isinstance(a, (bool, int)):
+            return (type(a), a)
+        return None
 
     def launch(self, kernel, n: int, inputs, outputs=(), vector: bool = False):
         """kernel over rows [0, n): ``inputs`` and ``outputs`` as for wp.launch, the Rows argument appended; one
@@ -177,18 +195,22 @@ class RowLauncher:
             wp.launch(kernel, dim=n, device=self.device, inputs=self._args(inputs, 0),
                       outputs=self._args(outputs, 0) + [self.rows(n)])
             return
-        key = (kernel, n, tuple(self._key(a) for a in inputs), tuple(self._key(a) for a in outputs))
-        entry = self._cmds.get(key)
+        keys = tuple(self._key(a) for a in list(inputs) + list(outputs))
+        key = (kernel, n, keys) if None not in keys else None
+        entry = self._cmds.get(key) if key is not None else None
         if entry is None:  # recorded here, in this thread (which also loads the kernel's module)
             dim = part_dim(n, self.parts)
             cmds = [wp.launch(kernel, dim=dim, device=self.device, inputs=self._args(inputs, w),
                               outputs=self._args(outputs, w) + [self.rows(n, w, self.parts)], record_cmd=True)
                     for w in range(self.parts)]
-            if len(self._cmds) >= 1024:  # a caller passing new arrays every time: start again
-                self._cmds.clear()
-            # the arguments are kept with the commands, so that their ids are not reused while recorded
-            entry = self._cmds[key] = (cmds, (list(inputs), list(outputs)))
-        cmds = entry[0]
+            if key is not None:
+                # the arguments are kept with the commands, so that their ids are not reused while recorded
+                entry = self._cmds[key] = (cmds, (list(inputs), list(outputs)))
+                if len(self._cmds) > CACHE:
+                    self._cmds.popitem(last=False)
+        else:
+            self._cmds.move_to_end(key)
+            cmds = entry[0]
         workers = _workers(self.parts - 1)
         for w, worker in enumerate(workers, start=1):
             worker.jobs.put(cmds[w].launch)
@@ -198,13 +220,22 @@ class RowLauncher:
         except BaseException as e:
             error = e
         for worker in workers:
-            e = worker.done.get()
+            # every worker's report is taken, even past an interrupt, or the next launch would take this one's
+            # and return before its parts had run
+            while True:
+                try:
+                    e = worker.done.get()
+                    break
+                except BaseException as interrupt:
+                    error = error or interrupt
             error = error or e
+        privates = [a for a in list(inputs) + list(outputs) if isinstance(a, Private)]
         if error is not None:
-            raise error
-        for a in list(inputs) + list(outputs):
-            if isinstance(a, Private):
-                fold = fold_min if a.op == "min" else fold_sum_int
+            for a in privates:  # a failed launch leaves nothing to fold into the next one
                 for w in range(1, self.parts):
-                    wp.launch(fold, dim=a.array.shape[0], device=self.device,
-                              inputs=[a.array, self._scratch_for(a, w)])
+                    self._scratch_for(a, w).fill_(BIG if a.op == "min" else 0)
+            raise error
+        for a in privates:
+            fold = fold_min if a.op == "min" else fold_sum_int
+            for w in range(1, self.parts):
+                wp.launch(fold, dim=a.array.shape[0], device=self.device, inputs=[a.array, self._scratch_for(a, w)])
