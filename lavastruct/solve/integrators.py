@@ -196,9 +196,9 @@ class _Base:
 
     def _predict(self):
         m, w, si = self.model, self.work, self.state_in
-        wp.launch(F.predictor, dim=m.n, device=m.device,
-                  inputs=[m.params, w.dt, si.x, si.v, si.rho, w.a, w.drho, m.kind, si.active, m.dynamic_boundary],
-                  outputs=[w.xh, w.vh, w.rhoh, w.ph])
+        self.rows.launch(F.predictor, m.n, vector=True,
+                         inputs=[m.params, w.dt, si.x, si.v, si.rho, w.a, w.drho, m.kind, si.active,
+                                 m.dynamic_boundary], outputs=[w.xh, w.vh, w.rhoh, w.ph])
         for e in self.extensions:
             e.predict(self)
 
@@ -258,9 +258,9 @@ class ExplicitSolver(_Base):
         self._predict()
         self._rates(1, self.viscous)
         si, so = state_in, state_out
-        wp.launch(F.corrector_explicit, dim=m.n, device=m.device,
-                  inputs=[m.params, w.dt, si.x, si.v, si.rho, si.p, si.active, w.a, w.drho, m.kind,
-                          m.dynamic_boundary], outputs=[so.x, so.v, so.rho, so.p, so.active])
+        self.rows.launch(F.corrector_explicit, m.n, vector=True,
+                         inputs=[m.params, w.dt, si.x, si.v, si.rho, si.p, si.active, w.a, w.drho, m.kind,
+                                 m.dynamic_boundary], outputs=[so.x, so.v, so.rho, so.p, so.active])
         self._end()
 
 
@@ -308,8 +308,8 @@ class SemiImplicitSolver(_Base):
         # 3) inviscid rates at n*
         self._rates(1, 0)
         # 4) u^(n+1) from (I - dt V*) u = u^n + a_bar* dt, then trapezoidal positions
-        wp.launch(F.explicit_rhs, dim=m.n, device=m.device, inputs=[w.dt, 1.0, si.v, w.a, m.kind],
-                  outputs=[self.v_new])
+        self.rows.launch(F.explicit_rhs, m.n, vector=True, inputs=[w.dt, 1.0, si.v, w.a, m.kind],
+                         outputs=[self.v_new])
         if self.viscous:
             wp.copy(self.rhs, self.v_new)
             if extrapolate:  # 2 u* - u^n
@@ -318,9 +318,9 @@ class SemiImplicitSolver(_Base):
             elif warm:
                 wp.copy(self.v_new, w.vh)
             self.linear.solve(self.nb, w.xh, w.rhoh, w.mu, w.vh, si.active, w.dt, 1.0, self.rhs, self.v_new)
-        wp.launch(F.corrector_semi_implicit, dim=m.n, device=m.device,
-                  inputs=[m.params, w.dt, si.x, si.v, si.rho, si.p, si.active, self.v_new, w.drho, m.kind,
-                          m.dynamic_boundary], outputs=[so.x, so.v, so.rho, so.p, so.active])
+        self.rows.launch(F.corrector_semi_implicit, m.n, vector=True,
+                         inputs=[m.params, w.dt, si.x, si.v, si.rho, si.p, si.active, self.v_new, w.drho, m.kind,
+                                 m.dynamic_boundary], outputs=[so.x, so.v, so.rho, so.p, so.active])
         self._end()
 
 

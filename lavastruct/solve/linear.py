@@ -15,6 +15,7 @@ import warp as wp
 
 from ..effects import implicit_walls
 from ..sph import viscous_implicit as K
+from ..sph.rows import make_rows
 from .threads import Private, RowLauncher, host_count
 
 EPS32 = float(np.finfo(np.float32).eps)
@@ -93,6 +94,12 @@ class ViscousSolver:
         #: int32 (n_boundary,) the wet wall rows of the last assembly, the first n_wet of them (implicit walls)
         self.wet_rows = z(model.n_boundary if self.implicit_walls else 1, wp.int32)
         self.n_wet = z(1, wp.int32)
+        #: number the wet wall rows by a prefix sum of the wet mask over the boundary rows (wet_slot, int32
+        #: (n_boundary,)) instead of an atomic count, so that wall_mirror_assemble can split over CPU threads
+        #: (solve/threads.py); CUDA keeps the count, one launch without the scan
+        self.compact_wet = self.implicit_walls and not wp.get_device(dev).is_cuda and model.n_boundary > 0
+        self.wet_slot = z(model.n_boundary if self.compact_wet else 1, wp.int32)
+        self._wet_boundary = self.wet[model.n_fluid:] if self.compact_wet else None
         self.known = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.sb = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.count = wp.zeros(n, dtype=wp.int32, device=dev)
@@ -175,12 +182,18 @@ class ViscousSolver:
         dev = m.device
         store = 1 if self.operator == "assembled" else 0
         if self.implicit_walls:
-            self.n_wet.zero_()
-            wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev,
-                      inputs=[nb, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code,
-                              self.k_b, self.ss_b],
-                      outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow, self.wet, self.wet_rows,
-                               self.n_wet])
+            args = [nb, m.params, x, m.kind, self.active, m.v_wall, m.wall_nd, self.noslip_code, self.k_b, self.ss_b]
+            if self.compact_wet:
+                wp.utils.array_scan(self._wet_boundary, self.wet_slot, inclusive=False)
+                self.rows.launch(K.wall_mirror_assemble, m.n, inputs=args,
+                                 outputs=[self.bcols, self.bvals, self.bcount, self.known,
+                                          Private(self.overflow, "sum"), self.wet, self.wet_rows, self.n_wet, 1,
+                                          self.wet_slot, m.n_fluid])
+            else:
+                self.n_wet.zero_()
+                wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev, inputs=args,
+                          outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow, self.wet,
+                                   self.wet_rows, self.n_wet, 0, self.wet_slot, m.n_fluid, make_rows(m.n, 0, 1)])
             v_known = self.known
         self.rows.launch(K.assemble_viscous, m.n,
                          inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,

@@ -312,10 +312,12 @@ def predictor(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtype=wp.vec3
               rho: wp.array(dtype=float), a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float),
               kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), dynamic_boundary: int,
               xh: wp.array(dtype=wp.vec3), vh: wp.array(dtype=wp.vec3), rhoh: wp.array(dtype=float),
-              ph: wp.array(dtype=float)):
+              ph: wp.array(dtype=float), rows: Rows):
     """GPUSPH step 2: x* = x + u dt/2, u* = u + a dt/2 (the right-hand side of the implicit
     system in the semi-implicit scheme), rho* = rho + drho dt/2, p* = p(rho*)."""
-    i = wp.tid()
+    i = row_of(rows, wp.tid())  # a row launch (sph/rows.py)
+    if i < 0:
+        return
     hdt = 0.5 * dt[0]
     store_stage(i, kind[i] == FLUID and active[i] != 0, x[i] + v[i] * hdt, v[i] + a[i] * hdt, hdt, P, x, v, rho,
                 drho, kind, dynamic_boundary, xh, vh, rhoh, ph)
@@ -366,10 +368,12 @@ def corrector_explicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array(dtyp
                        active: wp.array(dtype=wp.int32), a: wp.array(dtype=wp.vec3), drho: wp.array(dtype=float),
                        kind: wp.array(dtype=wp.int32), dynamic_boundary: int, x_out: wp.array(dtype=wp.vec3),
                        v_out: wp.array(dtype=wp.vec3), rho_out: wp.array(dtype=float), p_out: wp.array(dtype=float),
-                       active_out: wp.array(dtype=wp.int32)):
+                       active_out: wp.array(dtype=wp.int32), rows: Rows):
     """GPUSPH explicit step 4, state_in -> state_out: x = x + (u + a* dt/2) dt, u = u + a* dt, rho = rho +
     drho* dt; every element of the out arrays is written (particles the step does not move are copied)."""
-    i = wp.tid()
+    i = row_of(rows, wp.tid())  # a row launch (sph/rows.py)
+    if i < 0:
+        return
     h = dt[0]
     vi = v[i]
     ai = a[i]
@@ -384,10 +388,12 @@ def corrector_semi_implicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array
                             drho: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), dynamic_boundary: int,
                             x_out: wp.array(dtype=wp.vec3), v_out: wp.array(dtype=wp.vec3),
                             rho_out: wp.array(dtype=float), p_out: wp.array(dtype=float),
-                            active_out: wp.array(dtype=wp.int32)):
+                            active_out: wp.array(dtype=wp.int32), rows: Rows):
     """Semi-implicit step 4b, state_in -> state_out: trapezoidal positions x = x + (u^n + u^(n+1)) dt/2,
     u = u^(n+1), rho = rho + drho* dt; every element of the out arrays is written."""
-    i = wp.tid()
+    i = row_of(rows, wp.tid())  # a row launch (sph/rows.py)
+    if i < 0:
+        return
     h = dt[0]
     vn = v_new[i]
     store_state_out(i, kind[i] == FLUID and active[i] != 0, x[i] + (v[i] + vn) * (0.5 * h), vn, h, P,
@@ -396,9 +402,11 @@ def corrector_semi_implicit(P: SphParams, dt: wp.array(dtype=float), x: wp.array
 
 @wp.kernel
 def explicit_rhs(dt: wp.array(dtype=float), scale: float, v: wp.array(dtype=wp.vec3), a: wp.array(dtype=wp.vec3),
-                 kind: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.vec3)):
+                 kind: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.vec3), rows: Rows):
     """out = u + a (scale dt) for fluid particles (the right-hand side of a viscous solve)."""
-    i = wp.tid()
+    i = row_of(rows, wp.tid())  # a row launch (sph/rows.py)
+    if i < 0:
+        return
     if kind[i] == FLUID:
         out[i] = v[i] + a[i] * (scale * dt[0])
     else:

@@ -219,7 +219,8 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
                          bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
                          known: wp.array(dtype=wp.vec3), overflow: wp.array(dtype=wp.int32),
                          wet: wp.array(dtype=wp.int32), wet_rows: wp.array(dtype=wp.int32),
-                         n_wet: wp.array(dtype=wp.int32)):
+                         n_wet: wp.array(dtype=wp.int32), compacted: int, wet_slot: wp.array(dtype=wp.int32),
+                         n_fluid: int, rows: Rows):
     """Implicit no-slip walls: wall particle b's velocity is v_b = known_b - s_b(u) with
     s_b = sum_f w_bf u_f over fluid neighbours, w_bf = r_b W_bf / sum W, known_b = (1 + r_b) v_wall;
     r_b = 1 (Adami et al. 2012, eq. 23) or d_b / d~ capped at 4 (Morris et al. 1997, mirror),
@@ -231,15 +232,27 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
     The mirror row of the t-th wet particle is row t (bcount[t], bcols/bvals at t: ell_row_stride with the
     mirror's slot stride ss, n_boundary on CUDA): the product reads its rows in order, one after the other,
     where rows at the scattered b left the CPU waiting on memory (0.81 ms against 0.3 ms a product, measured
-    on dam_break_viscous: 4,782 rows of 16 entries)."""
-    tid = wp.tid()
-    b = wp.hash_grid_point_id(nb.grid, tid)
+    on dam_break_viscous: 4,782 rows of 16 entries).
+    Two ways to number the wet rows: in the order the threads reach them (an atomic count, n_wet zeroed before:
+    CUDA), or with ``compacted`` from wet_slot, the exclusive prefix sum of wet over the boundary rows
+    [n_fluid, N) (CPU: race-free, so this is a row launch, sph/rows.py, split over threads; the last particle's
+    thread writes n_wet). Each s_b is its own sum, so the numbering changes no result."""
+    t0 = row_of(rows, wp.tid())
+    if t0 < 0:
+        return
+    b = wp.hash_grid_point_id(nb.grid, t0)
+    if compacted != 0 and b == x.shape[0] - 1:
+        n_wet[0] = wet_slot[b - n_fluid] + wet[b]
     if kind[b] == FLUID:
         return
     if wet[b] == 0:
         known[b] = v_wall[b]
         return
-    t = wp.atomic_add(n_wet, 0, 1)
+    t = int(0)
+    if compacted != 0:
+        t = wet_slot[b - n_fluid]
+    else:
+        t = wp.atomic_add(n_wet, 0, 1)
     wet_rows[t] = b
     nd = wall_nd[b]
     args = WallMirrorArgs(bcols=bcols, bvals=bvals, overflow=overflow, row=t, k_b=k_b, ss=ss, nd=nd)
