@@ -274,6 +274,30 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
         known[b] = v_wall[b]
 
 
+@wp.func
+def ell_row_sum(vals: wp.array(dtype=float), cols: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3),
+                ui: wp.vec3, base: int, ss: int, c: int):
+    """sum_e vals[k_e] (ui - u[cols[k_e]]) over the c entries of the ELL row at ``base`` (slot stride ss), in four
+    partial sums: the float32 additions of one sum are a chain the compiler may not reorder, so one
+    accumulator runs at the add latency; four run 1.3x faster on the CPU (measured on dam_break_viscous, 70
+    entries a row)."""
+    s0 = wp.vec3(0.0, 0.0, 0.0)
+    s1 = wp.vec3(0.0, 0.0, 0.0)
+    s2 = wp.vec3(0.0, 0.0, 0.0)
+    s3 = wp.vec3(0.0, 0.0, 0.0)
+    quads = c / 4
+    for q in range(quads):
+        k = base + 4 * q * ss
+        s0 += vals[k] * (ui - u[cols[k]])
+        s1 += vals[k + ss] * (ui - u[cols[k + ss]])
+        s2 += vals[k + 2 * ss] * (ui - u[cols[k + 2 * ss]])
+        s3 += vals[k + 3 * ss] * (ui - u[cols[k + 3 * ss]])
+    for e in range(4 * quads, c):
+        k = base + e * ss
+        s0 += vals[k] * (ui - u[cols[k]])
+    return (s0 + s1) + (s2 + s3)
+
+
 @wp.kernel
 def wall_mirror_apply(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=wp.int32),
                       bcols: wp.array(dtype=wp.int32), bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
@@ -286,24 +310,8 @@ def wall_mirror_apply(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=
     if t < 0 or t >= n_wet[0]:
         return
     b = wet_rows[t]
-    # four partial sums, as in apply_assembled (one float32 chain runs at the add latency)
-    s0 = wp.vec3(0.0, 0.0, 0.0)
-    s1 = wp.vec3(0.0, 0.0, 0.0)
-    s2 = wp.vec3(0.0, 0.0, 0.0)
-    s3 = wp.vec3(0.0, 0.0, 0.0)
-    base = t * ell_row_stride(k_b, ss)
-    c = bcount[t]
-    quads = c / 4
-    for q in range(quads):
-        k = base + 4 * q * ss
-        s0 += bvals[k] * u[bcols[k]]
-        s1 += bvals[k + ss] * u[bcols[k + ss]]
-        s2 += bvals[k + 2 * ss] * u[bcols[k + 2 * ss]]
-        s3 += bvals[k + 3 * ss] * u[bcols[k + 3 * ss]]
-    for e in range(4 * quads, c):
-        k = base + e * ss
-        s0 += bvals[k] * u[bcols[k]]
-    sb[b] = (s0 + s1) + (s2 + s3)
+    # sum_f w_bf u_f = -sum_f w_bf (0 - u_f), negation being exact in every rounding
+    sb[b] = -ell_row_sum(bvals, bcols, u, wp.vec3(0.0, 0.0, 0.0), t * ell_row_stride(k_b, ss), ss, bcount[t])
 
 
 @wp.kernel
@@ -323,26 +331,7 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
         y[i] = wp.vec3(0.0, 0.0, 0.0)
         return
     ui = u[i]
-    # four partial sums of the row: the float32 additions of one sum are a chain the compiler may not
-    # reorder, so one accumulator runs at the add latency; four run 1.3x faster on the CPU (measured on
-    # dam_break_viscous, 70 entries a row)
-    s0 = wp.vec3(0.0, 0.0, 0.0)
-    s1 = wp.vec3(0.0, 0.0, 0.0)
-    s2 = wp.vec3(0.0, 0.0, 0.0)
-    s3 = wp.vec3(0.0, 0.0, 0.0)
-    base = i * ell_row_stride(k_max, ss)
-    c = count[i]
-    quads = c / 4
-    for q in range(quads):
-        k = base + 4 * q * ss
-        s0 += vals[k] * (ui - u[cols[k]])
-        s1 += vals[k + ss] * (ui - u[cols[k + ss]])
-        s2 += vals[k + 2 * ss] * (ui - u[cols[k + 2 * ss]])
-        s3 += vals[k + 3 * ss] * (ui - u[cols[k + 3 * ss]])
-    for e in range(4 * quads, c):
-        k = base + e * ss
-        s0 += vals[k] * (ui - u[cols[k]])
-    s = ui * (1.0 + wall_diag[i]) + ((s0 + s1) + (s2 + s3))
+    s = ui * (1.0 + wall_diag[i]) + ell_row_sum(vals, cols, u, ui, i * ell_row_stride(k_max, ss), ss, count[i])
     if k_wall > 0:
         wb = i * ell_row_stride(k_wall, ss)
         for n in range(wcount[i]):
