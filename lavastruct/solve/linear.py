@@ -15,7 +15,6 @@ import warp as wp
 
 from ..effects import implicit_walls
 from ..sph import viscous_implicit as K
-from ..sph.rows import make_rows
 from .threads import Private, RowLauncher, host_count
 
 EPS32 = float(np.finfo(np.float32).eps)
@@ -193,7 +192,7 @@ class ViscousSolver:
                 self.n_wet.zero_()
                 wp.launch(K.wall_mirror_assemble, dim=m.n, device=dev, inputs=args,
                           outputs=[self.bcols, self.bvals, self.bcount, self.known, self.overflow, self.wet,
-                                   self.wet_rows, self.n_wet, 0, self.wet_slot, m.n_fluid, make_rows(m.n, 0, 1)])
+                                   self.wet_rows, self.n_wet, 0, self.wet_slot, m.n_fluid, self.rows.rows(m.n)])
             v_known = self.known
         self.rows.launch(K.assemble_viscous, m.n,
                          inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, v_known, dt, theta, store,
