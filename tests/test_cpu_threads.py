@@ -60,7 +60,7 @@ def test_parts_cover_each_row_once_and_own_their_slots(n, parts):
     slot_owner = {}
     for i, w in enumerate(o):
         assert slot_owner.setdefault(i % SLOTS, w) == w, f"slot {i % SLOTS} in parts {slot_owner[i % SLOTS]} and {w}"
-    # each part takes its rows in increasing order within a slot: row i's block is (i // b) // parts
+    # and the work is shared: past one block of 64 rows, every part owns slots
     if parts > 1 and n >= SLOTS:
         assert len(set(slot_owner.values())) == parts
 

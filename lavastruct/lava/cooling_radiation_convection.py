@@ -41,8 +41,9 @@ import warp as wp
 
 from ..effects import Effect, FieldSpec
 from ..sph.kernels import FLUID, SphParams, wendland_f, wendland_w
-from ..sph.neighbours import Neighbours, active_any, active_solid, make_neighbour_sum, pair_within, particle_fields
-from ..sph.rows import Rows, row_of
+from ..sph.neighbours import (Neighbours, active_any, active_solid, grid_row, make_neighbour_sum, pair_within,
+                              particle_fields)
+from ..sph.rows import Rows
 from .heat_cleary_monaghan1999 import particle_volume
 
 #: Effect ``heat.cooling_radiation_convection`` (step hooks: extension.py HeatExtension).
@@ -145,10 +146,9 @@ def heat_surface_cooling(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
                          rows: Rows):
     """Free-surface flag and area A_i (written to ``area``), and dTdt_i -= q_i A_i / (m_i c_p)
     (added to the conduction rate when accumulate, else written)."""
-    t = row_of(rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
-    if t < 0:
+    i = grid_row(nb, rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
+    if i < 0:
         return
-    i = wp.hash_grid_point_id(nb.grid, t)
     if kind[i] != FLUID or active[i] == 0:
         area[i] = 0.0
         if accumulate == 0:

@@ -21,9 +21,9 @@ import warp as wp
 
 from ..effects import Effect
 from ..sph.kernels import FLUID, SphParams, mirror_height, mirror_ratio, wendland_f, wendland_w
-from ..sph.neighbours import (Neighbours, ShepardSums, active_any, active_fluid, make_neighbour_sum, neighbour_pair,
-                              particle_fields)
-from ..sph.rows import Rows, row_of
+from ..sph.neighbours import (Neighbours, ShepardSums, active_any, active_fluid, grid_row, make_neighbour_sum,
+                              neighbour_pair, particle_fields)
+from ..sph.rows import Rows
 
 #: Effect ``heat.conduction_cleary_monaghan1999`` (step hooks: extension.py HeatExtension, after the mirrored
 #: temperature of fixed-temperature solids, kernel heat_wall_temperature).
@@ -88,10 +88,9 @@ def heat_conduction_cleary_monaghan1999(nb: Neighbours, P: SphParams, x: wp.arra
                                         cp_fluid: float, vol_solid: float, want_dt: int,
                                         dTdt: wp.array(dtype=float), dt_terms: wp.array(dtype=float), rows: Rows):
     """dTdt_i from conduction (overwrites dTdt); dt_terms[3] <- min (rho c) h^2 / k at want_dt."""
-    t = row_of(rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
-    if t < 0:
+    i = grid_row(nb, rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
+    if i < 0:
         return
-    i = wp.hash_grid_point_id(nb.grid, t)
     mi = mode[i]
     if active[i] == 0 or mi == MODE_FIXED:
         dTdt[i] = 0.0
@@ -136,10 +135,9 @@ def heat_wall_temperature(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec
     dp/2, 18% of T0 - Ts at 2.5 s in tests/test_lava_heat.py). T_i = T_w with no fluid nearby.
     Writes only fixed-solid entries, reads only fluid ones. A dry particle (``wet`` 0: no fluid within
     the support, fluid.mark_wet of the same stage) takes T_w directly, without its neighbour loop."""
-    t = row_of(rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
-    if t < 0:
+    i = grid_row(nb, rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
+    if i < 0:
         return
-    i = wp.hash_grid_point_id(nb.grid, t)
     if mode[i] != MODE_FIXED:
         return
     if wet[i] == 0:

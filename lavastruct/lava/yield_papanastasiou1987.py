@@ -21,8 +21,8 @@ import warp as wp
 
 from ..effects import Effect, FieldSpec
 from ..sph.kernels import FLUID, SphParams, wendland_f
-from ..sph.neighbours import Neighbours, active_any, make_neighbour_sum, particle_fields
-from ..sph.rows import Rows, row_of
+from ..sph.neighbours import Neighbours, active_any, grid_row, make_neighbour_sum, particle_fields
+from ..sph.rows import Rows
 from .yield_stress_dragoni1989 import dragoni1989_yield_stress
 
 #: Effect ``rheology.papanastasiou1987`` (step hooks: extension.py YieldViscosity).
@@ -69,10 +69,9 @@ def rheology_strain_rate(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
                          rho: wp.array(dtype=float), mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                          active: wp.array(dtype=wp.int32), gd: wp.array(dtype=float), rows: Rows):
     """gd_i = sqrt(2 D_i:D_i) from L_i = sum_j (m_j/rho_j) (v_j - v_i) (x) grad_i W_ij [1/s], fluid particles."""
-    t = row_of(rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
-    if t < 0:
+    i = grid_row(nb, rows, wp.tid())  # a row launch (sph/rows.py) over the grid's order
+    if i < 0:
         return
-    i = wp.hash_grid_point_id(nb.grid, t)
     if kind[i] != FLUID or active[i] == 0:
         gd[i] = 0.0
         return

@@ -40,15 +40,17 @@ MIN_ROWS_VECTOR = 4096
 BIG = 1.0e30
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask where the OS has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def resolve_threads(requested: int) -> int:
     """Parts of a CPU row launch for ``solver.cpu_threads`` = requested (0 = auto)."""
     if requested > 0:
         return int(requested)
     env = os.environ.get("LAVASTRUCT_CPU_THREADS")
-    if env:
-        n = int(env)
-    else:
-        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n = int(env) if env else usable_cores()
     n = max(1, min(n, MAX_THREADS))
     return 1 << (n.bit_length() - 1)
 
@@ -85,6 +87,16 @@ class Private:
     def __init__(self, array, op: str):
         assert op in ("min", "sum")
         self.array, self.op = array, op
+
+    @property
+    def identity(self):
+        """What a part's scratch copy starts from and is reset to."""
+        return BIG if self.op == "min" else 0
+
+    @property
+    def fold(self):
+        """The kernel that folds a scratch copy into the array and resets it."""
+        return fold_min if self.op == "min" else fold_sum_int
 
 
 class _Worker:
@@ -156,9 +168,8 @@ class RowLauncher:
         key = (id(p.array), part)
         s = self._scratch.get(key)
         if s is None:
-            fill = BIG if p.op == "min" else 0
             # keyed by id: the array is kept in the entry, so its id is not reused while the entry lives
-            s = self._scratch[key] = (wp.full(p.array.shape, fill, dtype=p.array.dtype, device=self.device),
+            s = self._scratch[key] = (wp.full(p.array.shape, p.identity, dtype=p.array.dtype, device=self.device),
                                       p.array)
         return s[0]
 
@@ -195,7 +206,8 @@ class RowLauncher:
             wp.launch(kernel, dim=n, device=self.device, inputs=self._args(inputs, 0),
                       outputs=self._args(outputs, 0) + [self.rows(n)])
             return
-        keys = tuple(self._key(a) for a in list(inputs) + list(outputs))
+        args = list(inputs) + list(outputs)
+        keys = tuple(self._key(a) for a in args)
         key = (kernel, n, keys) if None not in keys else None
         entry = self._cmds.get(key) if key is not None else None
         if entry is None:  # recorded here, in this thread (which also loads the kernel's module)
@@ -229,13 +241,12 @@ class RowLauncher:
                 except BaseException as interrupt:
                     error = error or interrupt
             error = error or e
-        privates = [a for a in list(inputs) + list(outputs) if isinstance(a, Private)]
+        privates = [a for a in args if isinstance(a, Private)]
         if error is not None:
             for a in privates:  # a failed launch leaves nothing to fold into the next one
                 for w in range(1, self.parts):
-                    self._scratch_for(a, w).fill_(BIG if a.op == "min" else 0)
+                    self._scratch_for(a, w).fill_(a.identity)
             raise error
         for a in privates:
-            fold = fold_min if a.op == "min" else fold_sum_int
             for w in range(1, self.parts):
-                wp.launch(fold, dim=a.array.shape[0], device=self.device, inputs=[a.array, self._scratch_for(a, w)])
+                wp.launch(a.fold, dim=a.array.shape[0], device=self.device, inputs=[a.array, self._scratch_for(a, w)])

@@ -22,8 +22,8 @@ import warp as wp
 from .kernels import (BOUNDARY, DIFFUSION_FOURTAKAS, DIFFUSION_NONE, FLUID, SphParams, mirror_height,
                       mirror_ratio, morris_coefficient, pair_viscosity, sound_speed, tait_density, tait_pressure,
                       wendland_f, wendland_w)
-from .neighbours import (Neighbours, ShepardSums, active_fluid, make_neighbour_sum, neighbour_pair, pair_within,
-                         particle_fields, solid, wrap_periodic)
+from .neighbours import (Neighbours, ShepardSums, active_fluid, grid_row, make_neighbour_sum, neighbour_pair,
+                         pair_within, particle_fields, solid, wrap_periodic)
 from .rows import Rows, row_of
 
 BoundaryStateFields = particle_fields("rho", "p", "v")
@@ -89,10 +89,9 @@ def make_boundary_state(dummy_pressure: bool, noslip: int, bodies: bool):
         Writes only boundary entries and reads only fluid ones, so it runs in place. A dry particle
         (wet[i] = 0, mark_wet: no fluid within the support) takes the no-neighbour values directly. A row
         launch (sph/rows.py) over the grid's order."""
-        t = row_of(rows, wp.tid())
-        if t < 0:
+        i = grid_row(nb, rows, wp.tid())
+        if i < 0:
             return
-        i = wp.hash_grid_point_id(nb.grid, t)
         if kind[i] != BOUNDARY:
             return
         dummy = wp.static(bool(dummy_pressure))
@@ -150,10 +149,9 @@ def mark_wet(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.
     (boundary_state, fluid_rates) changes no result. One loop over the fluid particles: the cost
     follows the wetted boundary, not the whole boundary (issue 12). A row launch (sph/rows.py) over the grid's
     order: wet[j] = 1 is the same store from every thread that makes it."""
-    t = row_of(rows, wp.tid())
-    if t < 0:
+    i = grid_row(nb, rows, wp.tid())
+    if i < 0:
         return
-    i = wp.hash_grid_point_id(nb.grid, t)
     if kind[i] != FLUID or active[i] == 0:
         return
     _mark_wet(nb, P, MarkWetFields(x=x, kind=kind, active=active), i, x[i], reach, wet, int(0))
@@ -250,10 +248,9 @@ def make_fluid_rates(viscosity: bool, diffusion: int, want_dt: bool, dynamic_bou
         A dry boundary particle (wet[i] = 0: no fluid within the support, mark_wet) has no pair term:
         drho = 0 without its neighbour loop. A row launch (sph/rows.py) over the grid's order; dt_terms is
         private to the part (solve/threads.py Private, minima)."""
-        t = row_of(rows, wp.tid())
-        if t < 0:
+        i = grid_row(nb, rows, wp.tid())
+        if i < 0:
             return
-        i = wp.hash_grid_point_id(nb.grid, t)
         ki = kind[i]
         skip = active[i] == 0
         if ki != FLUID:

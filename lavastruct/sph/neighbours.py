@@ -229,6 +229,16 @@ def query_only(grid, device) -> Neighbours:
     return nb
 
 
+@wp.func
+def grid_row(nb: Neighbours, rows: Rows, t: int):
+    """The particle of thread t of a row launch over the hash grid's (cell-sorted) order, or -1 past the part's
+    rows (sph/rows.py row_of)."""
+    k = row_of(rows, t)
+    if k < 0:
+        return -1
+    return wp.hash_grid_point_id(nb.grid, k)
+
+
 @wp.func(inline=True)
 def list_row(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32), i: int,
              wet: wp.array(dtype=wp.int32), mark: int):
@@ -271,10 +281,9 @@ def make_neighbour_list(mark: bool):
                        active: wp.array(dtype=wp.int32), wet: wp.array(dtype=wp.int32), rows: Rows):
         # a row launch (sph/rows.py) over the grid's order: row i and its count are its own; wet[j] = 1 is the
         # same store from every thread that makes it
-        t = row_of(rows, wp.tid())
-        if t < 0:
+        i = grid_row(nb, rows, wp.tid())
+        if i < 0:
             return
-        i = wp.hash_grid_point_id(nb.grid, t)
         if kind[i] != FLUID:
             return
         if active[i] == 0:
@@ -292,10 +301,9 @@ def neighbour_list_solid(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
     after ``neighbour_list`` marked them; all when the scene does not skip dry ones) and the body particles
     (rows from body_start); the others get count -1 (a kernel that still sums for them queries the grid). A row
     launch (sph/rows.py) over the grid's order."""
-    t = row_of(rows, wp.tid())
-    if t < 0:
+    i = grid_row(nb, rows, wp.tid())
+    if i < 0:
         return
-    i = wp.hash_grid_point_id(nb.grid, t)
     if kind[i] == FLUID:
         return
     if wet[i] == 0 and i < body_start:

@@ -24,7 +24,7 @@ import warp as wp
 
 from .kernels import FLUID, SphParams, mirror_height, mirror_ratio, morris_coefficient, pair_viscosity, wendland_f, \
     wendland_w
-from .neighbours import (Neighbours, ShepardSums, active_any, active_fluid,
+from .neighbours import (Neighbours, ShepardSums, active_any, active_fluid, grid_row,
                          make_neighbour_sum, neighbour_pair, particle_fields)
 from .rows import Rows, row_of
 
@@ -146,10 +146,9 @@ def assemble_viscous(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3), r
     (lagged walls) or (1 + r_b) v_wall (implicit mirrored walls, then k_wall > 0 and the wall
     coefficients are stored in wcols/wvals so the operator can add sum_b c_ib s_b(u)). A row launch
     (sph/rows.py) over the grid's order; ``overflow`` is a private count (solve/threads.py Private)."""
-    t = row_of(rows, wp.tid())
-    if t < 0:
+    i = grid_row(nb, rows, wp.tid())
+    if i < 0:
         return
-    i = wp.hash_grid_point_id(nb.grid, t)
     if not is_unknown(i, kind, active):
         count[i] = 0
         wall_diag[i] = 0.0
@@ -231,16 +230,14 @@ def wall_mirror_assemble(nb: Neighbours, P: SphParams, x: wp.array(dtype=wp.vec3
     ``wall_mirror_apply`` computes: every wall particle within the support of a fluid particle is among them.
     The mirror row of the t-th wet particle is row t (bcount[t], bcols/bvals at t: ell_row_stride with the
     mirror's slot stride ss, n_boundary on CUDA): the product reads its rows in order, one after the other,
-    where rows at the scattered b left the CPU waiting on memory (0.81 ms against 0.3 ms a product, measured
-    on dam_break_viscous: 4,782 rows of 16 entries).
+    and the arrays hold n_boundary rows, not N.
     Two ways to number the wet rows: in the order the threads reach them (an atomic count, n_wet zeroed before:
     CUDA), or with ``compacted`` from wet_slot, the exclusive prefix sum of wet over the boundary rows
     [n_fluid, N) (CPU: race-free, so this is a row launch, sph/rows.py, split over threads; the last particle's
     thread writes n_wet). Each s_b is its own sum, so the numbering changes no result."""
-    t0 = row_of(rows, wp.tid())
-    if t0 < 0:
+    b = grid_row(nb, rows, wp.tid())
+    if b < 0:
         return
-    b = wp.hash_grid_point_id(nb.grid, t0)
     if compacted != 0 and b == x.shape[0] - 1:
         n_wet[0] = wet_slot[b - n_fluid] + wet[b]
     if kind[b] == FLUID:
@@ -303,9 +300,9 @@ def wall_mirror_apply(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=
                       bcols: wp.array(dtype=wp.int32), bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32),
                       k_b: int, ss: int, u: wp.array(dtype=wp.vec3), sb: wp.array(dtype=wp.vec3), rows: Rows):
     """s_b = sum_f w_bf u_f for the wet wall particles b = wet_rows[t], t < n_wet, from mirror row t
-    (wall_mirror_assemble), launched over the boundary rows: the dry ones, which no fluid row reads, cost one
-    comparison each. Each s_b is its own sum, so the order of wet_rows changes nothing. A row launch
-    (sph/rows.py) over t."""
+    (wall_mirror_assemble), launched over the boundary rows on CUDA (a dry row, which no fluid row reads, costs
+    one comparison) and over n_wet rounded up on the CPU (ViscousSolver.mirror_apply). Each s_b is its own sum,
+    so the order of wet_rows changes nothing. A row launch (sph/rows.py) over t."""
     t = row_of(rows, wp.tid())
     if t < 0 or t >= n_wet[0]:
         return

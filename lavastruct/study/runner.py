@@ -204,8 +204,9 @@ def open_client(workers: int, scheduler: str | None, device: str):
         return Client(cluster), "cuda:0"
     # the cores shared among the member processes: each member's CPU launches get cores // workers threads
     # (solve/threads.py), unless the variable is set already
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    threads = os.environ.get("LAVASTRUCT_CPU_THREADS") or str(max(1, cores // max(workers, 1)))
+    from ..solve.threads import usable_cores
+
+    threads = os.environ.get("LAVASTRUCT_CPU_THREADS") or str(max(1, usable_cores() // max(workers, 1)))
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            env={"LAVASTRUCT_CPU_THREADS": threads}, **quiet)
     return Client(cluster), device
