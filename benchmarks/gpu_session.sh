@@ -12,7 +12,8 @@
 # with and without its neighbour list), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028 with and without
 # the neighbour list and in lattice order (MIPPS, ms/step vs particles; issue 12), tank = the dam break in a tank
 # 1 / 2 / 4 times as long (issue 12), session18 = this tree against b0153a6 (a .pre tree), in lattice order and
-# without the list, on the crucible at the cap and the wall (issue 12). A short call:
+# without the list, on the crucible at the cap and the wall (issue 12), resort = the fluid re-sorted every 100 steps against its
+# built order after 3000 steps of flow (issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -106,6 +107,19 @@ if [ "$part" = session18 ]; then
     --steps ${S18_WALL_STEPS:-300} --warmup 5 --timeout 80 --variant pre=explicit --tree "$pre" \
     --variant now=explicit --variant now_lattice=explicit --set 'solver.particle_order="lattice"' \
     --out "$OUT/run_wall_impact_session18.json" 2>&1 | grep -v "^Warp\|^Module" | tail -6
+fi
+if [ "$part" = resort ]; then
+  # issue 12: the fluid's order after it flowed (--warmup steps untimed), re-sorted every 100 steps or kept as
+  # built (solver.resort_every = 0): the dam break at dp 0.0025 (about 77k fluid particles; on the CPU at dp 0.01
+  # its drifted order read 3.5x the 32-index blocks of the re-sorted one by t = 1.5 s: particle_drift.py) and
+  # the coupled wall at dp 0.01
+  timeout ${RESORT_DAM_TIMEOUT:-300} python3 benchmarks/run.py scenarios/dam_break.toml --device cuda:0 --dp 0.0025 \
+    --warmup ${RESORT_DAM_WARMUP:-20000} --steps 1000 --timeout 140 --variant resort=explicit \
+    --variant built=explicit --set solver.resort_every=0 --out "$OUT/run_dam_break_resort.json" 2>&1 \
+    | grep -v "^Warp\|^Module" | tail -4
+  timeout ${RESORT_WALL_TIMEOUT:-200} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
+    --warmup ${RESORT_WALL_WARMUP:-3000} --steps 300 --timeout 90 --variant resort=explicit --variant built=explicit \
+    --set solver.resort_every=0 --out "$OUT/run_wall_impact_resort.json" 2>&1 | grep -v "^Warp\|^Module" | tail -4
 fi
 if [ "$part" = tank ]; then
   # issue 12: the same water in a tank made 1, 2, 4 times as long (cost that follows the wetted boundary), at a

@@ -36,7 +36,7 @@ class Recorder:
             w.append_bodies(sim.coupling.sync_rows(0.0))
         if sim.probes is not None:
             w.write_probes(sim.probes)
-        w.write_frame(sim.state, sim.work, 0.0, 0, 0.0, self.boundary, self._frame_extra())
+        w.write_frame(sim.state, sim.work, 0.0, 0, 0.0, self.boundary, self._frame_extra(), self._ids())
 
     @property
     def active(self) -> bool:
@@ -45,6 +45,11 @@ class Recorder:
     def _frame_extra(self) -> dict:
         c = self.sim.coupling
         return c.frame_arrays(self.sim.state) if c is not None else {}
+
+    def _ids(self):
+        """The build index of each fluid row once the fluid was re-sorted (solve/reorder.py), else None."""
+        r = self.sim.stepper.reorder
+        return None if r.sorts == 0 else r.host_ids()[: self.sim.model.n_fluid]
 
     # -- at a sync ----------------------------------------------------------------------
     def probes(self):
@@ -69,7 +74,7 @@ class Recorder:
     def frame(self, t: float, dt: float):
         if self.writer is not None:
             self.writer.write_frame(self.sim.state, self.sim.work, t, self.sim.steps(), dt, self.boundary,
-                                    self._frame_extra())
+                                    self._frame_extra(), self._ids())
 
     def checkpoint(self, run: dict):
         """Write DIR/checkpoint.h5 atomically (io/hdf5.py write_checkpoint) with everything a step
@@ -79,7 +84,8 @@ class Recorder:
         sim, w = self.sim, self.writer
         st, wk = sim.state, sim.work
         w.f.flush()  # result.h5 on disk holds every row the checkpoint counts
-        arrays = dict(model_v_wall=sim.model.v_wall.numpy(), model_wall_nd=sim.model.wall_nd.numpy())
+        arrays = dict(model_v_wall=sim.model.v_wall.numpy(), model_wall_nd=sim.model.wall_nd.numpy(),
+                      particle_ids=sim.stepper.reorder.host_ids())
         for name in ("t", "step"):
             arrays[name] = getattr(st, name).numpy()
         for name in ("xh", "vh", "rhoh", "ph", "a", "drho", "dt_terms", "dt_log", "health", "vmax"):
@@ -95,7 +101,8 @@ class Recorder:
         run = dict(run, scheme=sim.scheme, steps_by_scheme=sim.steps_by_scheme, run_id=w.run_id,
                    writer=w.lengths(),
                    dt_hold=dict(safety=sim.stepper.safety, held_over_limit=sim.health.held_over_limit,
-                                worst_ratio=sim.health.worst_hold_ratio))
+                                worst_ratio=sim.health.worst_hold_ratio),
+                   reorder=dict(sorted_at=sim.stepper.reorder.sorted_at, sorts=sim.stepper.reorder.sorts))
         t, step = run["t"], sim.steps()
         write_checkpoint(w.dir / "checkpoint.h5", st, wk, t, step, run["dt"],
                          sim.coupling.checkpoint_arrays() if sim.coupling is not None else None,

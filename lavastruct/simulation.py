@@ -80,6 +80,17 @@ class Simulation:
     def scheme(self) -> str:
         return self.stepper.scheme
 
+    def in_build_order(self, a: np.ndarray) -> np.ndarray:
+        """The rows of a per-particle host array ``a`` (N, ...) (e.g. ``sim.state.x.numpy()``) in build order:
+        row i is the particle the build put at row i, wherever re-sorts of the fluid moved it since
+        (solver.resort_every, solve/reorder.py). Reads the device (the row order): at syncs only."""
+        r = self.stepper.reorder
+        if r.sorts == 0:
+            return a
+        out = np.empty_like(a)
+        out[r.host_ids()] = a
+        return out
+
     @scheme.setter
     def scheme(self, value: str):
         self.stepper.scheme = value
@@ -170,6 +181,7 @@ class Simulation:
                              f"{', '.join(diff[:8])}{' ...' if len(diff) > 8 else ''}); resume with the same scene "
                              f"and --set options (only solver.t_end may change)")
         st, arrays = self.state, ck["arrays"]
+        self._restore_order(path, arrays.get("particle_ids"), (run.get("reorder") or {}))
 
         def put(dst, name):
             src = arrays.get(name)
@@ -220,6 +232,31 @@ class Simulation:
             self.health.worst_hold_ratio = float(hold["worst_ratio"])
         self._resume = run
         return run
+
+    def _restore_order(self, path: Path, ids, counters: dict):
+        """Put the fluid rows in the order of a checkpoint written after a re-sort (solve/reorder.py): ``ids``
+        int (N,), the build index of each of its rows (absent in checkpoints of before the re-sort: build
+        order). Permutes every per-particle array of this run, the Model's constants included, before the
+        checkpoint's arrays are loaded into them."""
+        from .errors import SceneError
+
+        r, m = self.stepper.reorder, self.model
+        if ids is None:
+            return
+        ids = np.asarray(ids, np.int64)
+        nf = m.n_fluid
+        if ids.shape != (m.n,) or not np.array_equal(np.sort(ids[:nf]), np.arange(nf)) or \
+                not np.array_equal(ids[nf:], np.arange(nf, m.n)):
+            raise SceneError(f"{path}: particle_ids is not an order of this scene's {nf} fluid rows followed by "
+                             f"its {m.n - nf} other rows; cannot resume")
+        cur = r.host_ids().astype(np.int64)
+        inv = np.empty_like(cur)
+        inv[cur] = np.arange(m.n)
+        perm = inv[ids]  # row k of the checkpoint is row perm[k] of this run now
+        if not np.array_equal(perm, np.arange(m.n)):
+            r.permute(wp.array(perm[:nf].astype(np.int32), dtype=wp.int32, device=self.device))
+        r.sorted_at = int(counters.get("sorted_at", 0))
+        r.sorts = int(counters.get("sorts", 0 if np.array_equal(ids, np.arange(m.n)) else 1))
 
     # -- the run ---------------------------------------------------------------------------
     def run(self, out_dir: str | Path | None = None, progress: bool | None = None, t_end: float | None = None,

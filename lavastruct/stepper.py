@@ -32,6 +32,7 @@ import numpy as np
 import warp as wp
 
 from .solve.integrators import make_extensions, make_solver
+from .solve.reorder import Reorder
 
 log = logging.getLogger("lavastruct")
 
@@ -63,6 +64,11 @@ class Stepper:
         self.held = 0.0          # [s] the dt held over the current chunk (0: adaptive)
         self._graphs: dict[tuple, object] = {}
         self.steps_by_scheme = {k: 0 for k in self.solvers}
+        # the fluid's memory order, re-sorted by cell every solver.resort_every steps (solve/reorder.py); the
+        # arrays keep their pointers, so the graphs recorded before a sort serve after it
+        every = int(s.resort_every) if s.particle_order == "cells" else 0
+        self.reorder = Reorder(model, {"model": model, "states": self.states, "work": work, "solvers": self.solvers,
+                                       "extensions": self.extensions}, every, state.x)
 
     @property
     def state(self):
@@ -129,7 +135,10 @@ class Stepper:
         self.cur = 1 - self.cur
 
     def advance(self, n: int):
-        """n steps; host reads only before the first (hold mode: the chunk's dt)."""
+        """n steps; host reads only before the first (hold mode: the chunk's dt). A re-sort of the fluid's
+        memory order (solver.resort_every) that is due runs first, on the device."""
+        if n > 0 and self.reorder.due(self.total_steps()):
+            self.reorder.sort(self.state.x, self.total_steps())
         key = self._begin_chunk()
         done = 0
         if self.hold and key is None and n > 0:
@@ -139,6 +148,10 @@ class Stepper:
         for _ in range(n - done):
             self.step(key)
         self.steps_by_scheme[self.scheme] += n
+
+    def total_steps(self) -> int:
+        """Steps of this run (host counter; a resumed run counts those before the checkpoint)."""
+        return sum(self.steps_by_scheme.values())
 
     # -- host-side reads (only at sync points) -------------------------------------------
     def time(self) -> float:

@@ -78,9 +78,10 @@ def _states(name, overrides, checkpoints):
             sim.advance(steps - done)
             done = steps
             st = sim.state
-            f = {k: getattr(st, k).numpy()[key] for k in ("x", "v", "rho", "p")}
+            # in build order (the cells run re-sorts its fluid: solver.resort_every), then in lattice order
+            f = {k: sim.in_build_order(getattr(st, k).numpy())[key] for k in ("x", "v", "rho", "p")}
             f["t"] = st.t.numpy().copy()
-            f["mu"] = sim.work.mu.numpy()[key]
+            f["mu"] = sim.in_build_order(sim.work.mu.numpy())[key]
             if sim.coupling is not None:
                 f["body_force"] = sim.coupling.body_force.numpy().copy()
                 f["body_q"] = sim.coupling.s0.body_q.numpy().copy()

@@ -144,7 +144,7 @@ def test_viscous_column_collapse_explicit_and_semi_implicit_agree():
         sim = Simulation(scene, DEVICE)
         x0 = sim.state.x.numpy()[: sim.model.n_fluid].copy()
         sim.run(progress=False)
-        x = sim.state.x.numpy()[: sim.model.n_fluid]
+        x = sim.in_build_order(sim.state.x.numpy())[: sim.model.n_fluid]  # the rows of x0 (solver.resort_every)
         runs[scheme] = (x[:, 0].max() - x0[:, 0].max(), x - x0, sim.steps())
         print(f"{scheme}: front advanced {runs[scheme][0]:.4f} m, mean displacement "
               f"{np.linalg.norm(x - x0, axis=1).mean():.4f} m in {sim.steps()} steps")

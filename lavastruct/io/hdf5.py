@@ -149,9 +149,10 @@ class RunWriter:
         self.f.flush()
 
     def write_frame(self, state, work, t: float, step: int, dt: float, with_boundary: bool = False,
-                    extra: dict | None = None) -> int:
+                    extra: dict | None = None, ids: np.ndarray | None = None) -> int:
         """One frame of ``state`` (model.State) and the Workspace ``work``'s fields (mu, the effects' work
-        fields): the fluid rows of every field not in Frames.NOT_STORED."""
+        fields): the fluid rows of every field not in Frames.NOT_STORED, in build order: ``ids`` int (n_fluid,)
+        is the build index of each fluid row (solve/reorder.py; None: the rows are in build order)."""
         nf = self.model.n_fluid
         g = self.frames.create_group(frame_key(self.n_frames))
         g.attrs[Frames.T] = t
@@ -161,6 +162,10 @@ class RunWriter:
             if name in Frames.NOT_STORED:
                 continue
             data = arr.numpy()[:nf]
+            if ids is not None:
+                built = np.empty_like(data)
+                built[ids] = data
+                data = built
             if name == Frames.ACTIVE:
                 data = data.astype(Frames.ACTIVE.dtype)
             g.create_dataset(name, data=data, compression="gzip", compression_opts=1)

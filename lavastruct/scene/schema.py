@@ -135,10 +135,17 @@ class SolverConfig:
                                  "reductions in the same order); 0 = auto: $LAVASTRUCT_CPU_THREADS, else the "
                                  "usable cores (at most 8) rounded down to a power of two; ignored on CUDA")
     particle_order: str = param("cells", choices=("cells", "lattice"),
-                                doc="memory order of the particles, set once at build: cells = the fluid and the "
+                                doc="memory order of the particles, set at build: cells = the fluid and the "
                                     "boundary each sorted by the Z-order of their 2h cells, so that neighbours "
-                                    "sit at nearby indices; lattice = the build lattice's x-y-z order (for "
+                                    "sit at nearby indices (the fluid sorted again every resort_every steps); "
+                                    "lattice = the build lattice's x-y-z order, never re-sorted (for "
                                     "comparison; the same particles, results equal up to float32 rounding)")
+    resort_every: int = param(100, ge=0,
+                              doc="steps between re-sorts of the fluid into the Z-order of its 2h cells (with "
+                                  "particle_order = cells), at the start of a chunk on the device, so that a "
+                                  "flowing fluid keeps its neighbours at nearby indices; every per-particle array "
+                                  "follows, frames stay in build order (results equal up to float32 rounding); "
+                                  "0 = never")
     cfl: CflConfig = section(CflConfig)
     linear: LinearSolverConfig = section(LinearSolverConfig)
 

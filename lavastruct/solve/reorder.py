@@ -1,0 +1,221 @@
+"""The fluid's memory order kept in the Z-order of its cells during a run (``solver.resort_every``).
+
+The build sorts the fluid block [0, n_fluid) and the boundary block by the Morton (Z-order; Morton 1966)
+key of their particles' cells of width 2h (build/particles.py ``order_by_cells``), so that the neighbours of
+a particle sit at nearby indices and a pair kernel's gathers read few cache lines (shared/notes/gpu-floor.md:
+a random memory order made a force pass 2.6x slower at 100k particles and 7x at 2.8M). The boundary does not
+move, but the fluid flows and its order drifts: the particles of one cell come to lie far apart in memory.
+Every ``solver.resort_every`` steps, at the start of a chunk (between host syncs, never inside a step or a
+CUDA graph), ``Reorder.apply`` sorts the fluid block again by the same key, on the device: a key kernel, a
+stable radix sort (wp.utils.radix_sort_pairs, ties in the current order, so two runs of one scene sort alike)
+and one gather per per-particle array. DualSPHysics re-sorts by cell every step (Dominguez et al. 2011,
+Comput. Phys. Commun. 182:1848, sec. 3); GPUSPH every step as part of its neighbour search.
+
+What is permuted: every one-dimensional array of N rows reachable from the run (the Model's per-particle
+constants, both States, the Workspace, the solvers, the effects; found by ``particle_arrays``, which walks
+lavastruct's own objects and not Newton's), in place, so that every pointer a recorded launch or a CUDA
+graph holds stays valid, and the Model's host array ``region``. Rows >= n_fluid (the boundary and the body
+particles) never move. Arrays a step overwrites before reading (the hash grid, the neighbour list, the
+Krylov vectors) are permuted too: harmless, and no array whose rows are particles can be missed by a list
+kept by hand. ``ids`` int32 (N,) holds the build index of each row (the identity before the first sort):
+frames are written in build order through it (io/hdf5.py RunWriter.write_frame), a checkpoint stores it,
+and a restore permutes the fresh build into the checkpoint's order before it loads the arrays.
+
+Results: the same particles with the same values; the pair sums then meet their terms in another order, so a
+run with re-sorts differs from one without at float32 rounding (tests/test_reorder.py bounds the difference).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+#: bits of a cell coordinate in the 63-bit Morton key (as build/particles.py morton_keys)
+MORTON_BITS = 21
+
+
+@wp.func
+def _spread3(v: wp.uint64):
+    """The 21 low bits of v moved to every third bit (bit k -> bit 3k)."""
+    x = v & wp.uint64(0x1FFFFF)
+    x = (x | (x << wp.uint64(32))) & wp.uint64(0x1F00000000FFFF)
+    x = (x | (x << wp.uint64(16))) & wp.uint64(0x1F0000FF0000FF)
+    x = (x | (x << wp.uint64(8))) & wp.uint64(0x100F00F00F00F00F)
+    x = (x | (x << wp.uint64(4))) & wp.uint64(0x10C30C30C30C30C3)
+    x = (x | (x << wp.uint64(2))) & wp.uint64(0x1249249249249249)
+    return x
+
+
+@wp.func
+def _cell(x: float, inv_cell: float, origin: int):
+    c = int(wp.floor(x * inv_cell)) - origin
+    return wp.uint64(wp.clamp(c, 0, (1 << MORTON_BITS) - 1))
+
+
+@wp.kernel
+def morton_cell_keys(x: wp.array(dtype=wp.vec3), inv_cell: float, origin: wp.vec3i, keys: wp.array(dtype=wp.uint64),
+                     values: wp.array(dtype=wp.int32)):
+    """keys[i] = Morton key of the cell floor(x_i / cell) - origin (x in bit 0, y in bit 1, z in bit 2 of each
+    triple, clamped to 21 bits an axis), values[i] = i, for the fluid rows i < dim."""
+    i = wp.tid()
+    xi = x[i]
+    kx = _spread3(_cell(xi[0], inv_cell, origin[0]))
+    ky = _spread3(_cell(xi[1], inv_cell, origin[1]))
+    kz = _spread3(_cell(xi[2], inv_cell, origin[2]))
+    keys[i] = kx | (ky << wp.uint64(1)) | (kz << wp.uint64(2))
+    values[i] = i
+
+
+@wp.kernel
+def gather_words(src: wp.array2d(dtype=wp.int32), perm: wp.array(dtype=wp.int32), dst: wp.array2d(dtype=wp.int32)):
+    """dst[r, w] = src[perm[r], w]: row r of the new order is row perm[r] of the old, word by word (any dtype
+    of a multiple of 4 bytes, viewed as int32 words)."""
+    r, k = wp.tid()
+    dst[r, k] = src[perm[r], k]
+
+
+@wp.kernel
+def copy_words(src: wp.array2d(dtype=wp.int32), dst: wp.array2d(dtype=wp.int32)):
+    r, k = wp.tid()
+    dst[r, k] = src[r, k]
+
+
+def cell_keys_host(x: np.ndarray, cell: float, origin) -> np.ndarray:
+    """The keys morton_cell_keys computes, on the host (float32 positions times the float32 inverse cell width,
+    as the kernel does): for tests and for checking an order."""
+    from ..build.particles import morton_keys
+
+    inv = np.float32(1.0 / cell)
+    c = np.floor(np.asarray(x, np.float32) * inv).astype(np.int64) - np.asarray(origin, np.int64)
+    return morton_keys(np.clip(c, 0, (1 << MORTON_BITS) - 1))
+
+
+def _walk(obj, seen: set, out: dict, n: int, path: str):
+    """Collect the 1-D wp.arrays of n rows reachable from ``obj`` (lavastruct objects, dicts, lists, tuples,
+    Warp struct instances), keyed by pointer (an array reached twice is permuted once)."""
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    if isinstance(obj, wp.array):
+        if obj.ndim == 1 and obj.shape[0] == n and obj.ptr is not None and n > 0:
+            out.setdefault(obj.ptr, (path, obj))
+        return
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _walk(v, seen, out, n, f"{path}[{k!r}]")
+        return
+    if isinstance(obj, (list, tuple)):
+        for k, v in enumerate(obj):
+            _walk(v, seen, out, n, f"{path}[{k}]")
+        return
+    cls = type(obj)
+    if hasattr(obj, "_cls") and hasattr(cls, "__module__") and cls.__module__.startswith("warp"):
+        # a Warp struct instance (sph/neighbours.py Neighbours: the list's count array)
+        for k in getattr(obj._cls, "vars", {}):
+            _walk(getattr(obj, k, None), seen, out, n, f"{path}.{k}")
+        return
+    if not cls.__module__.startswith("lavastruct") or not hasattr(obj, "__dict__"):
+        return  # Newton's objects, the scene, numbers, strings: no particle rows
+    for k, v in vars(obj).items():
+        _walk(v, seen, out, n, f"{path}.{k}")
+
+
+def particle_arrays(roots: dict, n: int) -> dict[str, wp.array]:
+    """Every 1-D wp.array of ``n`` rows reachable from ``roots`` (name -> object), by its first path."""
+    seen: set = set()
+    out: dict = {}
+    for name, obj in roots.items():
+        _walk(obj, seen, out, n, name)
+    return {path: a for path, a in out.values()}
+
+
+class Reorder:
+    """Sorts the fluid rows of a run by the Morton key of their 2h cells (module docstring). ``roots``: the
+    objects whose per-particle arrays follow the order (Stepper passes the model, the States, the Workspace,
+    the solvers and the extensions). ``every``: steps between sorts (0: never, ids stay the identity)."""
+
+    def __init__(self, model, roots: dict, every: int, x0: wp.array):
+        self.model, self.roots, self.every = model, roots, int(every)
+        self.device = model.device
+        n, nf = model.n, model.n_fluid
+        #: int32 (N,): the build index of each row
+        self.ids = wp.array(np.arange(n, dtype=np.int32), dtype=wp.int32, device=self.device)
+        #: host step count of the last sort (checkpointed)
+        self.sorted_at = 0
+        self.sorts = 0
+        self.cell = 2.0 * model.h  # the hash grid's cell (solve/integrators.py _Base.cell) and the build's
+        # the build's cell origin: the smallest cell of the particles it sorted (fluid and boundary, no body)
+        xs = x0.numpy()[: model.body_start]
+        inv = np.float32(1.0 / self.cell)
+        self.origin = (np.floor(xs.astype(np.float32) * inv).astype(np.int64).min(axis=0) if len(xs)
+                       else np.zeros(3, np.int64))
+        self._keys = self._values = self._perm = None
+        if self.every > 0 and nf > 1:
+            self._keys = wp.zeros(2 * nf, dtype=wp.uint64, device=self.device)
+            self._values = wp.zeros(2 * nf, dtype=wp.int32, device=self.device)
+        self._views: dict = {}   # pointer -> int32 view (N, words) of a per-particle array
+        self._scratch = None     # int32 (n_fluid * words,) shared by the gathers, words the widest dtype's
+
+    def due(self, steps: int) -> bool:
+        """A sort is due before the chunk that starts after ``steps`` steps of the run."""
+        return self._keys is not None and steps - self.sorted_at >= self.every
+
+    def sort(self, x: wp.array, steps: int):
+        """Sort the fluid rows by the cell keys of positions ``x`` (the current State's) and permute every
+        per-particle array; ``steps``: the run's step count now."""
+        nf = self.model.n_fluid
+        wp.launch(morton_cell_keys, dim=nf, device=self.device,
+                  inputs=[x, float(np.float32(1.0 / self.cell)), wp.vec3i(*[int(c) for c in self.origin])],
+                  outputs=[self._keys, self._values])
+        wp.utils.radix_sort_pairs(self._keys, self._values, nf)
+        self.permute(self._values)
+        self.sorted_at = int(steps)
+        self.sorts += 1
+
+    def permute(self, perm: wp.array):
+        """Row r of the fluid block becomes old row perm[r] (int32, at least n_fluid entries, a permutation of
+        0 .. n_fluid - 1) in every per-particle array, ``ids`` and the Model's host ``region``."""
+        m = self.model
+        nf = m.n_fluid
+        arrays = particle_arrays(self.roots, m.n)
+        arrays["reorder.ids"] = self.ids
+        for a in arrays.values():
+            view = self._view(a)
+            words = view.shape[1]
+            scratch = self._scratch_view(words)
+            wp.launch(gather_words, dim=(nf, words), device=self.device, inputs=[view, perm], outputs=[scratch])
+            wp.launch(copy_words, dim=(nf, words), device=self.device, inputs=[scratch], outputs=[view])
+        p = perm.numpy()[:nf] if isinstance(perm, wp.array) else np.asarray(perm)[:nf]
+        m.region[:nf] = np.asarray(m.region)[:nf][p]
+
+    def _scratch_view(self, words: int) -> wp.array:
+        nf = self.model.n_fluid
+        if self._scratch is None or self._scratch.shape[0] < nf * words:
+            self._scratch = wp.zeros(nf * words, dtype=wp.int32, device=self.device)
+        v = wp.array(ptr=self._scratch.ptr, dtype=wp.int32, shape=(nf, words), device=self.device)
+        v._ref = self._scratch
+        return v
+
+    def _view(self, a: wp.array) -> wp.array:
+        hit = self._views.get(a.ptr)
+        if hit is not None and hit.shape[0] == a.shape[0] and hit._ref is a:
+            return hit
+        size = wp.types.type_size_in_bytes(a.dtype)
+        if size % 4 or not a.is_contiguous:
+            raise TypeError(f"reorder: cannot permute an array of {a.dtype} (itemsize {size}, contiguous "
+                            f"{a.is_contiguous})")
+        words = size // 4
+        view = wp.array(ptr=a.ptr, dtype=wp.int32, shape=(a.shape[0], words), device=a.device)
+        view._ref = a  # keep the owner alive as long as the view
+        self._views[a.ptr] = view
+        return view
+
+    def host_ids(self) -> np.ndarray:
+        """ids on the host (a device read: at syncs only)."""
+        return self.ids.numpy()
+
+    def is_identity(self) -> bool:
+        return self.sorts == 0 or bool(np.array_equal(self.host_ids(), np.arange(self.model.n)))
+
+
+__all__ = ["Reorder", "particle_arrays", "morton_cell_keys", "cell_keys_host", "MORTON_BITS"]
