@@ -208,8 +208,17 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
     sim = Simulation(scene, device)
     build_s = time.perf_counter() - t_build
     t0 = time.perf_counter()
-    if warmup:
-        sim.advance(warmup)
+    done = 0
+    while done < warmup:  # in chunks, as a run advances, so that the re-sorts due in the warm-up happen
+        k = min(chunk, warmup - done)
+        sim.advance(k)
+        done += k
+    reorder = getattr(getattr(sim, "stepper", None), "reorder", None)
+    if warmup and reorder is not None and reorder.enabled:
+        # one sort before the timed window: its kernels are compiled and the window starts in sorted order
+        # (solver.resort_every; the window's own sorts are timed)
+        steps_now = sim.stepper.total_steps()
+        reorder.sort(sim.state.x, steps_now)
     wp.synchronize_device(device)
     warm_s = time.perf_counter() - t0
     time0 = sim.time()
@@ -257,6 +266,8 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
     # threads of the CPU row launches (solve/threads.py; 1 on CUDA and in trees before them)
     launchers = [getattr(s, "rows", None) for s in getattr(sim, "solvers", {}).values()]
     out["cpu_threads"] = max((r.parts for r in launchers if r is not None), default=1)
+    if reorder is not None:  # the fluid's re-sorts (solve/reorder.py; absent in trees before them)
+        out.update(resort_every=reorder.every, resorts=reorder.sorts)
     if lin:
         solves = lin["solves"] - lin0.get("solves", 0)
         its = lin["iterations"] - lin0.get("iterations", 0)

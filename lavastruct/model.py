@@ -22,7 +22,8 @@ from .sph.kernels import (AVG_ARITHMETIC, AVG_HARMONIC, DIFFUSION_FOURTAKAS, DIF
 
 @dataclass
 class Model:
-    """Constants and per-particle data that never change during a run.
+    """Constants and per-particle data that never change during a run, but for the row order of the fluid
+    particles (solver.resort_every permutes every per-particle array's fluid rows together: solve/reorder.py).
 
     dp, h, support [m]; rho0 [kg/m^3]; c0 [m/s]; B [Pa]; gamma [-]; mu0 [Pa s] constant-law
     viscosity; mass [kg] float32 (N,); kind int32 (N,) 0 fluid / 1 boundary; v_wall [m/s]
@@ -348,6 +349,11 @@ def device_bytes_per_particle(scene) -> float:
             per += 72 + 4  # BiCGSTAB vectors; the wet wall rows (boundary rows only: an upper bound)
     elif s.scheme in ("semi_implicit", "auto"):
         per += 24
+    per += 4  # the row order's ids (solve/reorder.py)
+    if s.resort_every > 0 and s.particle_order == "cells":
+        # its sort keys and values (2 x (8 + 4) a fluid row) and the gathers' scratch (up to 4 words a fluid row),
+        # counted for every particle: an upper bound, the fluid share being unknown before the build
+        per += 24 + 16
     return float(per)
 
 

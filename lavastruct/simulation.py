@@ -84,12 +84,7 @@ class Simulation:
         """The rows of a per-particle host array ``a`` (N, ...) (e.g. ``sim.state.x.numpy()``) in build order:
         row i is the particle the build put at row i, wherever re-sorts of the fluid moved it since
         (solver.resort_every, solve/reorder.py). Reads the device (the row order): at syncs only."""
-        r = self.stepper.reorder
-        if r.sorts == 0:
-            return a
-        out = np.empty_like(a)
-        out[r.host_ids()] = a
-        return out
+        return self.stepper.reorder.in_build_order(a)
 
     @scheme.setter
     def scheme(self, value: str):
@@ -234,10 +229,11 @@ class Simulation:
         return run
 
     def _restore_order(self, path: Path, ids, counters: dict):
-        """Put the fluid rows in the order of a checkpoint written after a re-sort (solve/reorder.py): ``ids``
-        int (N,), the build index of each of its rows (absent in checkpoints of before the re-sort: build
-        order). Permutes every per-particle array of this run, the Model's constants included, before the
-        checkpoint's arrays are loaded into them."""
+        """Put the fluid rows in the order of the checkpoint (solve/reorder.py): ``ids`` int (N,), the build
+        index of each of its rows. Permutes every per-particle array of this run, the Model's constants
+        included, before the checkpoint's arrays are loaded into them. (A checkpoint without particle_ids was
+        written before solver.resort_every existed, and its scene differs from this one's by that key, which
+        restore refuses before it gets here.)"""
         from .errors import SceneError
 
         r, m = self.stepper.reorder, self.model

@@ -50,11 +50,11 @@ def test_halfspace_conduction_matches_erf():
         while sim.time() < t_check - 1e-9:
             sim.advance(1)
         t = sim.time()
-        T = sim.state.extra["T"].numpy()[:nf]
+        T = sim.in_build_order(sim.state.extra["T"].numpy())[:nf]  # the rows of z (solver.resort_every)
         ref = erf_halfspace(z[near], t, T0, Ts, kappa)
         err = np.max(np.abs(T[near] - ref)) / (T0 - Ts)
         errs.append((t, err))
-    assert np.allclose(sim.state.x.numpy()[:nf, 2], z)  # nothing moved
+    assert np.allclose(sim.in_build_order(sim.state.x.numpy())[:nf, 2], z)  # nothing moved
     print("half-space conduction: max |T - T_erf| / (T0 - Ts) at t =", [f"{t:.2f} s: {e:.4f}" for t, e in errs])
     assert all(e < 0.02 for _, e in errs), errs
 
@@ -170,7 +170,7 @@ def test_conduction_into_a_conducting_solid():
         while sim.time() < t_check - 1e-9:
             sim.advance(1)
         t = sim.time()
-        T = sim.state.extra["T"].numpy()
+        T = sim.in_build_order(sim.state.extra["T"].numpy())  # the rows of z (solver.resort_every)
         ref = np.where(z > 0, erf_halfspace(np.abs(z), t, T1, Tc, kap1), erf_halfspace(np.abs(z), t, T2, Tc, kap2))
         errs.append((t, float(np.max(np.abs(T[near] - ref[near])) / (T1 - T2))))
     print(f"two half-spaces: contact T {Tc:.1f} K; max |T - T_ref| / (T1 - T2):",

@@ -75,8 +75,10 @@ def _states(name, overrides, checkpoints):
         key = np.lexsort(sim.state.x.numpy().T)
         rows, done = [], 0
         for steps in checkpoints:
-            sim.advance(steps - done)
-            done = steps
+            while done < steps:  # in chunks of 20, as a run advances: the cells run re-sorts at step 100
+                k = min(20, steps - done)
+                sim.advance(k)
+                done += k
             st = sim.state
             # in build order (the cells run re-sorts its fluid: solver.resort_every), then in lattice order
             f = {k: sim.in_build_order(getattr(st, k).numpy())[key] for k in ("x", "v", "rho", "p")}
@@ -112,8 +114,9 @@ def test_wall_impact_identical_then_equal_to_rounding():
     assert np.abs(a["x"] - b["x"]).max() < tol * dp
     assert np.abs(a["v"] - b["v"]).max() < tol * vmax
     assert np.abs(a["rho"] - b["rho"]).max() < tol * rho0
-    f = np.abs(a["body_force"]).max()
-    assert np.abs(a["body_force"] - b["body_force"]).max() <= tol * f
+    # the surge reaches the tiles at about step 750 (tests/test_reorder.py compares the loads after it): at step
+    # 200 no body particle carries a force in either order
+    assert np.abs(a["body_force"]).max() == 0.0 and np.abs(b["body_force"]).max() == 0.0
 
 
 def test_cell_order_gathers_from_fewer_blocks():

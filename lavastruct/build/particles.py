@@ -193,6 +193,27 @@ def morton_keys(cells: np.ndarray) -> np.ndarray:
     return key
 
 
+#: bits of a cell coordinate in the 63-bit Morton key (morton_keys)
+MORTON_BITS = 21
+
+
+def cell_origin(x: np.ndarray, cell: float) -> np.ndarray:
+    """The smallest cell (int64 (3,)) of positions ``x`` (M, 3) [m] in cells of width ``cell`` [m], computed as
+    cell_keys_host computes cells (float32); zeros for no position."""
+    if len(x) == 0:
+        return np.zeros(3, np.int64)
+    return np.floor(np.asarray(x, np.float32) * np.float32(1.0 / cell)).astype(np.int64).min(axis=0)
+
+
+def cell_keys_host(x: np.ndarray, cell: float, origin) -> np.ndarray:
+    """Morton keys of the cells of positions ``x`` (M, 3) [m]: floor(x / cell) - origin per axis, clamped to
+    [0, 2^21), computed as solve/reorder.py morton_cell_keys does on the device (float32 positions times the
+    float32 inverse of the width), so that the build's order and a re-sort during the run use one key and a
+    sort of the built order moves nothing."""
+    c = np.floor(np.asarray(x, np.float32) * np.float32(1.0 / cell)).astype(np.int64) - np.asarray(origin, np.int64)
+    return morton_keys(np.clip(c, 0, (1 << MORTON_BITS) - 1))
+
+
 def order_by_cells(parts: Particles, cell: float) -> None:
     """Reorder the fluid block [0, n_fluid) and the boundary block [n_fluid, n) of ``parts`` in place, each
     by the Z-order of its particles' cells of width ``cell`` [m] (the support 2h, the hash grid's cell), ties
@@ -204,18 +225,16 @@ def order_by_cells(parts: Particles, cell: float) -> None:
     the sort here is stable, so while the particles of a cell all come from one starting cell the order of
     every pair sum is the lattice order's, and a run on the CPU is bit-identical to one in lattice order. Once
     particles from different starting cells share a cell, that cell's sums may be added in another order and
-    the runs differ at float32 rounding (tests/test_particle_order.py). Done once at build; the fluid's order
-    then drifts as it flows (no periodic re-sort)."""
+    the runs differ at float32 rounding (tests/test_particle_order.py). The fluid's order then drifts as it
+    flows; the run sorts it again by the same key every solver.resort_every steps (solve/reorder.py)."""
     if parts.n == 0:
         return
     # cells on the hash grid's own lattice (wp.HashGrid: floor(x / cell width), origin 0), shifted to >= 0: a
     # Z-order leaf is one grid cell, so the threads of a cell (launched in the grid's cell order) read their own
-    # particles from one contiguous run
-    cells = np.floor(parts.x / cell).astype(np.int64)
-    cells -= cells.min(axis=0)
+    # particles from one contiguous run; in float32, as the device computes them (cell_keys_host)
+    keys = cell_keys_host(parts.x, cell, cell_origin(parts.x, cell))
     nf = parts.n_fluid
-    perm = np.concatenate([np.argsort(morton_keys(cells[:nf]), kind="stable"),
-                           nf + np.argsort(morton_keys(cells[nf:]), kind="stable")])
+    perm = np.concatenate([np.argsort(keys[:nf], kind="stable"), nf + np.argsort(keys[nf:], kind="stable")])
     for name in ("x", "v", "rho", "kind", "v_wall", "region", "wall_nd"):
         setattr(parts, name, getattr(parts, name)[perm])
 
@@ -270,5 +289,5 @@ def _hydrostatic_boundary(xf, elev_f, xb, up, dp, rho0, gmag, B, gamma, scene):
     return rho0 * (p / B + 1.0) ** (1.0 / gamma)
 
 
-__all__ = ["Particles", "build_particles", "box_sdf", "morton_keys", "neighbour_blocks", "order_by_cells", "FLUID",
-           "BOUNDARY"]
+__all__ = ["Particles", "build_particles", "box_sdf", "morton_keys", "cell_keys_host", "cell_origin",
+           "neighbour_blocks", "order_by_cells", "MORTON_BITS", "FLUID", "BOUNDARY"]

@@ -16,6 +16,7 @@ import h5py
 import numpy as np
 
 from ..errors import SceneError
+from ..solve.reorder import to_build_order
 from .layout import (FORMAT, FORMAT_VERSION, RESOLVED_SCENE_FILE, RESULT_FILE, XDMF_FILE, Bodies, BodiesWall,
                      Boundary, Checkpoint, Diagnostics, Frames, Probes, Root, frame_key, probe_series)
 
@@ -163,9 +164,7 @@ class RunWriter:
                 continue
             data = arr.numpy()[:nf]
             if ids is not None:
-                built = np.empty_like(data)
-                built[ids] = data
-                data = built
+                data = to_build_order(data, ids)
             if name == Frames.ACTIVE:
                 data = data.astype(Frames.ACTIVE.dtype)
             g.create_dataset(name, data=data, compression="gzip", compression_opts=1)

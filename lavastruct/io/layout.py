@@ -119,7 +119,9 @@ class Boundary:
 
 
 class Frames:
-    """``/frames/NNNNNN`` (:func:`frame_key`): one group per output time, fluid particles only (N rows).
+    """``/frames/NNNNNN`` (:func:`frame_key`): one group per output time, fluid particles only (N rows), in
+    build order in every frame (row i is the same particle throughout, however solver.resort_every moved it in
+    memory: solve/reorder.py).
 
     Every field of the State (model.State: x, v, rho, p, active, T) and of the step's Workspace (mu and
     the effects' work fields) is stored under its own name except :data:`NOT_STORED` (the rates); the
@@ -292,7 +294,8 @@ class Checkpoint:
     """``checkpoint.h5``: the full state of a run at one step, written atomically (write_checkpoint).
 
     Root datasets: STATE (every particle, fluid then boundary: Ntot rows, the device arrays as they
-    are) and the effects' fields (the State's and the Workspace's extra) under their names; /more: the
+    are, in the run's memory order: /more/particle_ids holds the build index of each row, solve/reorder.py)
+    and the effects' fields (the State's and the Workspace's extra) under their names; /more: the
     rest of what a step depends on (Recorder.checkpoint), /bodies: the rigid-body state
     (NewtonCoupling.checkpoint_arrays)."""
 

@@ -15,11 +15,16 @@ What is permuted: every one-dimensional array of N rows reachable from the run (
 constants, both States, the Workspace, the solvers, the effects; found by ``particle_arrays``, which walks
 lavastruct's own objects and not Newton's), in place, so that every pointer a recorded launch or a CUDA
 graph holds stays valid, and the Model's host array ``region``. Rows >= n_fluid (the boundary and the body
-particles) never move. Arrays a step overwrites before reading (the hash grid, the neighbour list, the
-Krylov vectors) are permuted too: harmless, and no array whose rows are particles can be missed by a list
-kept by hand. ``ids`` int32 (N,) holds the build index of each row (the identity before the first sort):
-frames are written in build order through it (io/hdf5.py RunWriter.write_frame), a checkpoint stores it,
-and a restore permutes the fresh build into the checkpoint's order before it loads the arrays.
+particles) never move. Arrays of N rows that a step overwrites before reading (the neighbour list's counts,
+the Krylov vectors) are permuted too: harmless, and no array whose rows are particles can be missed by a list
+kept by hand. Arrays whose entries are particle indices (the neighbour list's rows, the operator's columns,
+the wet wall rows) have other lengths and are rebuilt every stage or solve before they are read.
+
+``ids`` int32 (N,) holds the build index of each row (the identity before the first sort): frames are written
+in build order through it (io/hdf5.py RunWriter.write_frame), a checkpoint stores it with the step of the
+last sort, and a restore permutes the fresh build into the checkpoint's order before it loads the arrays.
+A sort is one host synchronisation (the Model's host region follows the permutation), at a chunk boundary
+where the run loop reads the device anyway.
 
 Results: the same particles with the same values; the pair sums then meet their terms in another order, so a
 run with re-sorts differs from one without at float32 rounding (tests/test_reorder.py bounds the difference).
@@ -30,9 +35,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-#: bits of a cell coordinate in the 63-bit Morton key (as build/particles.py morton_keys)
-MORTON_BITS = 21
-
+from ..build.particles import MORTON_BITS, cell_keys_host, cell_origin
 
 @wp.func
 def _spread3(v: wp.uint64):
@@ -80,53 +83,53 @@ def copy_words(src: wp.array2d(dtype=wp.int32), dst: wp.array2d(dtype=wp.int32))
     dst[r, k] = src[r, k]
 
 
-def cell_keys_host(x: np.ndarray, cell: float, origin) -> np.ndarray:
-    """The keys morton_cell_keys computes, on the host (float32 positions times the float32 inverse cell width,
-    as the kernel does): for tests and for checking an order."""
-    from ..build.particles import morton_keys
-
-    inv = np.float32(1.0 / cell)
-    c = np.floor(np.asarray(x, np.float32) * inv).astype(np.int64) - np.asarray(origin, np.int64)
-    return morton_keys(np.clip(c, 0, (1 << MORTON_BITS) - 1))
-
-
-def _walk(obj, seen: set, out: dict, n: int, path: str):
-    """Collect the 1-D wp.arrays of n rows reachable from ``obj`` (lavastruct objects, dicts, lists, tuples,
-    Warp struct instances), keyed by pointer (an array reached twice is permuted once)."""
-    if id(obj) in seen:
+def walk_arrays(obj, path: str, descend, seen: set | None = None, depth: int = 0, max_depth: int = 16):
+    """Yield (path, array) for every wp.array reachable from ``obj`` through dicts, lists, tuples, Warp struct
+    instances and the attributes of objects for which ``descend(obj)`` holds, each object visited once."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen or depth > max_depth:
         return
     seen.add(id(obj))
     if isinstance(obj, wp.array):
-        if obj.ndim == 1 and obj.shape[0] == n and obj.ptr is not None and n > 0:
-            out.setdefault(obj.ptr, (path, obj))
+        yield path, obj
         return
     if isinstance(obj, dict):
-        for k, v in obj.items():
-            _walk(v, seen, out, n, f"{path}[{k!r}]")
-        return
-    if isinstance(obj, (list, tuple)):
-        for k, v in enumerate(obj):
-            _walk(v, seen, out, n, f"{path}[{k}]")
-        return
-    cls = type(obj)
-    if hasattr(obj, "_cls") and hasattr(cls, "__module__") and cls.__module__.startswith("warp"):
+        items = ((f"{path}[{k!r}]", v) for k, v in obj.items())
+    elif isinstance(obj, (list, tuple)):
+        items = ((f"{path}[{k}]", v) for k, v in enumerate(obj))
+    elif hasattr(obj, "_cls") and type(obj).__module__.startswith("warp"):
         # a Warp struct instance (sph/neighbours.py Neighbours: the list's count array)
-        for k in getattr(obj._cls, "vars", {}):
-            _walk(getattr(obj, k, None), seen, out, n, f"{path}.{k}")
+        items = ((f"{path}.{k}", getattr(obj, k, None)) for k in getattr(obj._cls, "vars", {}))
+    elif hasattr(obj, "__dict__") and descend(obj):
+        items = ((f"{path}.{k}", v) for k, v in vars(obj).items())
+    else:
         return
-    if not cls.__module__.startswith("lavastruct") or not hasattr(obj, "__dict__"):
-        return  # Newton's objects, the scene, numbers, strings: no particle rows
-    for k, v in vars(obj).items():
-        _walk(v, seen, out, n, f"{path}.{k}")
+    for p, v in items:
+        yield from walk_arrays(v, p, descend, seen, depth + 1, max_depth)
+
+
+def _lavastruct_object(obj) -> bool:
+    """Descend into lavastruct's own objects only: not Newton's (no particle rows), not the scene."""
+    return type(obj).__module__.startswith("lavastruct")
 
 
 def particle_arrays(roots: dict, n: int) -> dict[str, wp.array]:
-    """Every 1-D wp.array of ``n`` rows reachable from ``roots`` (name -> object), by its first path."""
+    """Every 1-D wp.array of ``n`` rows reachable from ``roots`` (name -> object) through lavastruct's own
+    objects, by its first path (an array reached twice, e.g. an extension held by two solvers, once)."""
     seen: set = set()
     out: dict = {}
     for name, obj in roots.items():
-        _walk(obj, seen, out, n, name)
+        for path, a in walk_arrays(obj, name, _lavastruct_object, seen):
+            if a.ndim == 1 and a.shape[0] == n and n > 0 and a.ptr is not None:
+                out.setdefault(a.ptr, (path, a))
     return {path: a for path, a in out.values()}
+
+
+def to_build_order(a: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Rows of ``a`` put back in build order: row r of ``a`` is the particle the build put at row ids[r]."""
+    out = np.empty_like(a)
+    out[ids] = a
+    return out
 
 
 class Reorder:
@@ -145,20 +148,26 @@ class Reorder:
         self.sorts = 0
         self.cell = 2.0 * model.h  # the hash grid's cell (solve/integrators.py _Base.cell) and the build's
         # the build's cell origin: the smallest cell of the particles it sorted (fluid and boundary, no body)
-        xs = x0.numpy()[: model.body_start]
-        inv = np.float32(1.0 / self.cell)
-        self.origin = (np.floor(xs.astype(np.float32) * inv).astype(np.int64).min(axis=0) if len(xs)
-                       else np.zeros(3, np.int64))
-        self._keys = self._values = self._perm = None
-        if self.every > 0 and nf > 1:
-            self._keys = wp.zeros(2 * nf, dtype=wp.uint64, device=self.device)
-            self._values = wp.zeros(2 * nf, dtype=wp.int32, device=self.device)
+        self.origin = cell_origin(x0.numpy()[: model.body_start], self.cell)
+        self._keys = self._values = None
         self._views: dict = {}   # pointer -> int32 view (N, words) of a per-particle array
         self._scratch = None     # int32 (n_fluid * words,) shared by the gathers, words the widest dtype's
+        if self.every > 0 and nf > 1:
+            # everything a sort needs, allocated now (model.device_bytes_per_particle counts it): the keys and
+            # values of the radix sort (twice n_fluid, its contract) and the scratch of the widest array
+            self._keys = wp.zeros(2 * nf, dtype=wp.uint64, device=self.device)
+            self._values = wp.zeros(2 * nf, dtype=wp.int32, device=self.device)
+            words = max(self._view(a).shape[1] for a in self._arrays().values())
+            self._scratch_view(words)
+
+    @property
+    def enabled(self) -> bool:
+        """Sorts happen (resort_every > 0, particle_order = cells, at least two fluid particles)."""
+        return self._keys is not None
 
     def due(self, steps: int) -> bool:
         """A sort is due before the chunk that starts after ``steps`` steps of the run."""
-        return self._keys is not None and steps - self.sorted_at >= self.every
+        return self.enabled and steps - self.sorted_at >= self.every
 
     def sort(self, x: wp.array, steps: int):
         """Sort the fluid rows by the cell keys of positions ``x`` (the current State's) and permute every
@@ -177,9 +186,7 @@ class Reorder:
         0 .. n_fluid - 1) in every per-particle array, ``ids`` and the Model's host ``region``."""
         m = self.model
         nf = m.n_fluid
-        arrays = particle_arrays(self.roots, m.n)
-        arrays["reorder.ids"] = self.ids
-        for a in arrays.values():
+        for a in self._arrays().values():
             view = self._view(a)
             words = view.shape[1]
             scratch = self._scratch_view(words)
@@ -187,6 +194,13 @@ class Reorder:
             wp.launch(copy_words, dim=(nf, words), device=self.device, inputs=[scratch], outputs=[view])
         p = perm.numpy()[:nf] if isinstance(perm, wp.array) else np.asarray(perm)[:nf]
         m.region[:nf] = np.asarray(m.region)[:nf][p]
+
+    def _arrays(self) -> dict[str, wp.array]:
+        """The per-particle arrays of the run now (walked at every sort: an array allocated after the start is
+        not missed) and ids."""
+        arrays = particle_arrays(self.roots, self.model.n)
+        arrays["reorder.ids"] = self.ids
+        return arrays
 
     def _scratch_view(self, words: int) -> wp.array:
         nf = self.model.n_fluid
@@ -202,13 +216,18 @@ class Reorder:
             return hit
         size = wp.types.type_size_in_bytes(a.dtype)
         if size % 4 or not a.is_contiguous:
-            raise TypeError(f"reorder: cannot permute an array of {a.dtype} (itemsize {size}, contiguous "
-                            f"{a.is_contiguous})")
+            # found when the Reorder is built (it walks the run's arrays then), never in the middle of a run
+            raise TypeError(f"solver.resort_every: cannot permute the per-particle array {a.dtype} (itemsize "
+                            f"{size} B, contiguous {a.is_contiguous}); arrays of N rows need a multiple of 4 B")
         words = size // 4
         view = wp.array(ptr=a.ptr, dtype=wp.int32, shape=(a.shape[0], words), device=a.device)
         view._ref = a  # keep the owner alive as long as the view
         self._views[a.ptr] = view
         return view
+
+    def in_build_order(self, a: np.ndarray) -> np.ndarray:
+        """Rows of a host array of N rows in build order (a device read of ids once a sort happened)."""
+        return a if self.sorts == 0 else to_build_order(a, self.host_ids()[: len(a)])
 
     def host_ids(self) -> np.ndarray:
         """ids on the host (a device read: at syncs only)."""
@@ -218,4 +237,5 @@ class Reorder:
         return self.sorts == 0 or bool(np.array_equal(self.host_ids(), np.arange(self.model.n)))
 
 
-__all__ = ["Reorder", "particle_arrays", "morton_cell_keys", "cell_keys_host", "MORTON_BITS"]
+__all__ = ["Reorder", "particle_arrays", "walk_arrays", "to_build_order", "morton_cell_keys", "cell_keys_host",
+           "MORTON_BITS"]
