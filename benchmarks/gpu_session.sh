@@ -12,8 +12,9 @@
 # with and without its neighbour list), scale = explicit crucible at dp 0.008 / 0.004 / 0.0028 with and without
 # the neighbour list and in lattice order (MIPPS, ms/step vs particles; issue 12), tank = the dam break in a tank
 # 1 / 2 / 4 times as long (issue 12), session18 = this tree against b0153a6 (a .pre tree), in lattice order and
-# without the list, on the crucible at the cap and the wall (issue 12), resort = the fluid re-sorted every 100 steps against its
-# built order after 3000 steps of flow (issue 12). A short call:
+# without the list, on the crucible at the cap and the wall (issue 12), resort = the fluid re-sorted every 100
+# steps against its built order after it flowed (the dam break, the wall; issue 12), tolerance = the crucible at
+# the cap at four Krylov tolerances (issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -120,6 +121,18 @@ if [ "$part" = resort ]; then
   timeout ${RESORT_WALL_TIMEOUT:-200} python3 benchmarks/run.py scenarios/wall_impact.toml --device cuda:0 --dp 0.01 \
     --warmup ${RESORT_WALL_WARMUP:-3000} --steps 300 --timeout 90 --variant resort=explicit --variant built=explicit \
     --set solver.resort_every=0 --out "$OUT/run_wall_impact_resort.json" 2>&1 | grep -v "^Warp\|^Module" | tail -4
+fi
+if [ "$part" = tolerance ]; then
+  # issue 12: the 30 s target against the linear solves' tolerance (the default preset, customized = float32
+  # epsilon, against custom 1e-6 / 1e-5 / 1e-4: on the CPU 67 / 51 / 34 / 15 iterations a step at dp 0.008, the
+  # velocities within 6e-6 of the largest after 20 steps; benchmarks/solver_tolerance.py)
+  c='solver.linear.preset="custom"'
+  timeout ${TOL_TIMEOUT:-300} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp 0.008 \
+    --set fluid.0.temperature=1100 --steps ${TOL_STEPS:-200} --warmup 5 --timeout 100 --variant customized=semi_implicit \
+    --variant tol1e-6=semi_implicit --set "$c" --set solver.linear.tolerance=1e-6 \
+    --variant tol1e-5=semi_implicit --set "$c" --set solver.linear.tolerance=1e-5 \
+    --variant tol1e-4=semi_implicit --set "$c" --set solver.linear.tolerance=1e-4 \
+    --out "$OUT/run_crucible_cap_tolerance.json" 2>&1 | grep -v "^Warp\|^Module" | tail -6
 fi
 if [ "$part" = tank ]; then
   # issue 12: the same water in a tank made 1, 2, 4 times as long (cost that follows the wetted boundary), at a
