@@ -80,15 +80,15 @@ class Simulation:
     def scheme(self) -> str:
         return self.stepper.scheme
 
+    @scheme.setter
+    def scheme(self, value: str):
+        self.stepper.scheme = value
+
     def in_build_order(self, a: np.ndarray) -> np.ndarray:
         """The rows of a per-particle host array ``a`` (N, ...) (e.g. ``sim.state.x.numpy()``) in build order:
         row i is the particle the build put at row i, wherever re-sorts of the fluid moved it since
         (solver.resort_every, solve/reorder.py). Reads the device (the row order): at syncs only."""
         return self.stepper.reorder.in_build_order(a)
-
-    @scheme.setter
-    def scheme(self, value: str):
-        self.stepper.scheme = value
 
     # -- stepping (lavastruct/stepper.py) ---------------------------------------------------
     def step(self):

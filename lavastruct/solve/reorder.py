@@ -216,7 +216,7 @@ class Reorder:
             return hit
         size = wp.types.type_size_in_bytes(a.dtype)
         if size % 4 or not a.is_contiguous:
-            # found when the Reorder is built (it walks the run's arrays then), never in the middle of a run
+            # met when the Reorder is built (it walks the run's arrays then), unless the array came later
             raise TypeError(f"solver.resort_every: cannot permute the per-particle array {a.dtype} (itemsize "
                             f"{size} B, contiguous {a.is_contiguous}); arrays of N rows need a multiple of 4 B")
         words = size // 4
