@@ -235,6 +235,7 @@ class Simulation:
         written before solver.resort_every existed, and its scene differs from this one's by that key, which
         restore refuses before it gets here.)"""
         from .errors import SceneError
+        from .solve.reorder import to_build_order
 
         r, m = self.stepper.reorder, self.model
         if ids is None:
@@ -245,10 +246,8 @@ class Simulation:
                 not np.array_equal(ids[nf:], np.arange(nf, m.n)):
             raise SceneError(f"{path}: particle_ids is not an order of this scene's {nf} fluid rows followed by "
                              f"its {m.n - nf} other rows; cannot resume")
-        cur = r.host_ids().astype(np.int64)
-        inv = np.empty_like(cur)
-        inv[cur] = np.arange(m.n)
-        perm = inv[ids]  # row k of the checkpoint is row perm[k] of this run now
+        row_of_build = to_build_order(np.arange(m.n), r.host_ids())  # where each built particle is now
+        perm = row_of_build[ids]  # row k of the checkpoint is row perm[k] of this run now
         if not np.array_equal(perm, np.arange(m.n)):
             r.permute(wp.array(perm[:nf].astype(np.int32), dtype=wp.int32, device=self.device))
         r.sorted_at = int(counters.get("sorted_at", 0))
