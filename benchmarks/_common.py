@@ -274,7 +274,11 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
         out.update(cg_solves=solves, cg_iterations_per_step=its / n, cg_iterations_per_solve=its / max(solves, 1),
                    cg_max_iterations=lin["max_iterations"], cg_not_converged=lin["not_converged"],
                    cg_tolerance=lin["tolerance"], cg_method=lin.get("method"), operator=scene.solver.linear.operator,
-                   preset=scene.solver.linear.preset)
+                   preset=scene.solver.linear.preset,
+                   preconditioner=getattr(scene.solver.linear, "preconditioner", "jacobi"))
+    coarse = getattr(getattr(sim, "stepper", None), "coarse", None)
+    if coarse is not None:  # the two-level preconditioner (solve/coarse.py)
+        out.update(coarse_size=coarse.n_coarse, coarse_refreshes=coarse.refreshes, coarse_cell_m=coarse.h_coarse)
     out.update(gpu_memory(device))
     return out
 

@@ -14,7 +14,8 @@
 # 1 / 2 / 4 times as long (issue 12), session18 = this tree against b0153a6 (a .pre tree), in lattice order and
 # without the list, on the crucible at the cap and the wall (issue 12), resort = the fluid re-sorted every 100
 # steps against its built order after it flowed (the dam break, the wall; issue 12), tolerance = the crucible at
-# the cap at four Krylov tolerances (issue 12). A short call:
+# the cap at four Krylov tolerances (issue 12), precond = the crucible at the cap with the two-level preconditioner
+# against Jacobi (issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
@@ -31,7 +32,7 @@ if [ "$part" = spheric ] || [ "$part" = wall+spheric ] || [ "$part" = all ]; the
   timeout ${SPHERIC_TIMEOUT:-420} python3 benchmarks/spheric_test2.py --device cuda:0 --dp ${SPHERIC_DP:-0.02 0.0133 0.01} \
     --t-end ${SPHERIC_T_END:-2.0} --out "$OUT/spheric_test2_gpu.json" 2>&1 | grep -v "^Warp\|^Module" | tail -24
 fi
-if [ "$part" = cap ] || [ "$part" = wall+cap ] || [ "$part" = all ]; then
+if [ "$part" = cap ] || [ "$part" = wall+cap ] || [ "$part" = cap+precond ] || [ "$part" = all ]; then
   # issue 12: the crucible with the lava at the viscosity cap from t = 0 (the state the source timed)
   for dp in ${CAP_DP:-0.008 0.004}; do
     timeout ${CAP_TIMEOUT:-150} python3 benchmarks/explicit_vs_semi_implicit.py scenarios/crucible_incline.toml --device cuda:0 \
@@ -133,6 +134,17 @@ if [ "$part" = tolerance ]; then
     --variant tol1e-5=semi_implicit --set "$c" --set solver.linear.tolerance=1e-5 \
     --variant tol1e-4=semi_implicit --set "$c" --set solver.linear.tolerance=1e-4 \
     --out "$OUT/run_crucible_cap_tolerance.json" 2>&1 | grep -v "^Warp\|^Module" | tail -6
+fi
+if [ "$part" = precond ] || [ "$part" = cap+precond ]; then
+  # issue 12: the 30 s target with the two-level preconditioner (solve/coarse.py) against Jacobi, the crucible at
+  # the cap at dp 0.008 (and 0.004: PRECOND_DP), the same steps after the same warm-up, ratios in the JSON
+  for dp in ${PRECOND_DP:-0.008}; do
+    timeout ${PRECOND_TIMEOUT:-300} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp $dp \
+      --set fluid.0.temperature=1100 --steps ${PRECOND_STEPS:-300} --warmup 110 --timeout 120 \
+      --variant jacobi=semi_implicit --variant two_level=semi_implicit \
+      --set 'solver.linear.preconditioner="two_level"' \
+      --out "$OUT/run_crucible_cap_precond_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -4
+  done
 fi
 if [ "$part" = tank ]; then
   # issue 12: the same water in a tank made 1, 2, 4 times as long (cost that follows the wetted boundary), at a

@@ -347,6 +347,8 @@ def device_bytes_per_particle(scene) -> float:
         per += 24 + 4 + 4 + 12 + 4 + 48  # known, sb, count, wall_diag, wall_rhs, dinv, r, z, p, ap
         if implicit:
             per += 72 + 4  # BiCGSTAB vectors; the wet wall rows (boundary rows only: an upper bound)
+        if lin.preconditioner == "two_level":
+            per += 4 + 4  # its aggregates and the mirror index (solve/coarse.py; plus 3 coarse_max^2 x 4-8 B)
     elif s.scheme in ("semi_implicit", "auto"):
         per += 24
     per += 4  # the row order's ids (solve/reorder.py)

@@ -96,6 +96,8 @@ class Recorder:
             arrays["linear_stats"] = si.linear.stats.numpy()
             if si.extrapolate:  # u^(n-1), t^(n-1) of the extrapolated guess
                 arrays["previous_v"], arrays["previous_t"] = si.v_prev.numpy(), si.t_prev.numpy()
+            if si.linear.coarse is not None:  # the two-level preconditioner's aggregates and inverses
+                arrays.update(si.linear.coarse.checkpoint_arrays())
         if sim.probes is not None:
             arrays["probes_next_t"] = sim.probes.next_t.numpy()
         run = dict(run, scheme=sim.scheme, steps_by_scheme=sim.steps_by_scheme, run_id=w.run_id,

@@ -213,6 +213,8 @@ class Simulation:
         if si is not None and "linear_stats" in arrays:
             put(si.linear.stats, "linear_stats")
             si.linear._read = int(arrays["linear_stats"][0])
+        if si is not None and si.linear.coarse is not None:
+            si.linear.coarse.restore(arrays)
         if self.probes is not None and "probes_next_t" in arrays:
             put(self.probes.next_t, "probes_next_t")
         if self.coupling is not None:

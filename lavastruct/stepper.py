@@ -136,7 +136,9 @@ class Stepper:
 
     def advance(self, n: int):
         """n steps; host reads only before the first (hold mode: the chunk's dt). A re-sort of the fluid's
-        memory order (solver.resort_every) that is due runs first, on the device."""
+        memory order (solver.resort_every) that is due runs first, on the device; a refresh of the two-level
+        preconditioner (solve/coarse.py) that is due runs after the last, so that a checkpoint written after
+        the chunk holds it and the rows it reads are numbered as the fluid is."""
         if n > 0 and self.reorder.due(self.total_steps()):
             self.reorder.sort(self.state.x, self.total_steps())
         key = self._begin_chunk()
@@ -148,6 +150,15 @@ class Stepper:
         for _ in range(n - done):
             self.step(key)
         self.steps_by_scheme[self.scheme] += n
+        coarse = self.coarse
+        if n > 0 and coarse is not None and coarse.due(self.total_steps()):
+            coarse.refresh(self.state, self.total_steps())
+
+    @property
+    def coarse(self):
+        """The semi-implicit solves' two-level preconditioner (solve/coarse.py), or None."""
+        si = self.solvers.get("semi_implicit")
+        return getattr(getattr(si, "linear", None), "coarse", None)
 
     def total_steps(self) -> int:
         """Steps of this run (host counter; a resumed run counts those before the checkpoint)."""

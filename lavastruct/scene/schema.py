@@ -70,6 +70,17 @@ class LinearSolverConfig:
     extrapolate: bool = param(True, doc="with warm_start: start from the line through the two latest velocities "
                                         "instead (u^n + (dt/2)(u^n - u^(n-1))/(t^n - t^(n-1)), 2 u* - u^n; "
                                         "solve/initial_guess.py): fewer iterations, the same tolerance")
+    preconditioner: str = param("jacobi", choices=("jacobi", "two_level"),
+                                doc='"jacobi": D^-1; "two_level": D^-1 plus a coarse correction on aggregates of '
+                                    'the fluid (solve/coarse.py): fewer iterations where the viscous term dominates')
+    coarse_cell: float = param(2.0, doc="two_level: side of an aggregate's cell [h] (grown until at most "
+                                        "coarse_max aggregates)", gt=0)
+    coarse_max: int = param(0, doc="two_level: most aggregates (the coarse inverse is dense: coarse_max^2 float32 "
+                                   "twice); 0 = auto: 2048 on CUDA, 256 on the CPU (where the dense product runs "
+                                   "on a few cores: fewer aggregates cost a few iterations and save more time)",
+                            ge=0)
+    coarse_every: int = param(100, doc="two_level: steps between refreshes of the aggregates and the coarse "
+                                       "inverse (host work at the end of a chunk)", gt=0)
     implicit_walls: bool = param(True, doc="solve the no-slip wall velocity (solver.noslip) with the unknowns "
                                            "(non-symmetric: BiCGSTAB; assembled operator only) instead of lagging "
                                            "it one stage (symmetric: CG)")

@@ -134,6 +134,12 @@ class ViscousSolver:
         #: per-solve (iterations, relative residual), a ring of 2 solves x 4 sync intervals
         self.history = wp.zeros((8 * model.scene.solver.sync_interval + 8, 2), dtype=wp.float64, device=dev)
         self._read = 0
+        #: the coarse part of the preconditioner (solve/coarse.py; None: Jacobi alone)
+        self.coarse = None
+        if cfg.preconditioner == "two_level":
+            from .coarse import TwoLevel
+
+            self.coarse = TwoLevel(self, cfg)
 
     def mirror_apply(self, u, sb):
         """sb = s_b(u) = sum_f w_bf u_f of the wet wall particles (the implicit mirror of the last assembly)."""
@@ -199,6 +205,8 @@ class ViscousSolver:
                                  self.k_max, self.k_wall, self.ss],
                          outputs=[self.cols, self.vals, self.count, self.wcols, self.wvals, self.wcount,
                                   self.wall_diag, self.wall_rhs, self.dinv, Private(self.overflow, "sum")])
+        if self.coarse is not None:
+            self.coarse.theta = float(theta)  # the latest assembly's (a refresh reads these rows)
         self._apply(nb, x, rho, mu, dt, theta, u, u, self.ap)
         self.acc.zero_()
         stag = 1 if self.stagnation else 0
@@ -214,6 +222,10 @@ class ViscousSolver:
         wp.launch(K.cg_init, dim=self.n_rows, device=dev,
                   inputs=[b, self.wall_rhs, m.mass, self.dinv, m.kind, self.active, self.ap],
                   outputs=[self.r, self.z, self.p, self.acc])
+        cz = self.coarse
+        if cz is not None:  # z = M^-1 r with the coarse part; p = z
+            cz.apply(self.r, self.z, theta, rz=self.acc)
+            wp.copy(self.p, self.z, count=self.n_rows)
         wp.launch(K.cg_start, dim=1, device=dev, inputs=[self.acc, self.rz, self.bb],
                   outputs=[self.iters, self.cond, self.best])
 
@@ -223,6 +235,8 @@ class ViscousSolver:
             wp.launch(K.cg_update_xr, dim=self.n_rows, device=dev,
                       inputs=[self.alpha, self.p, self.ap, self.dinv, m.kind, self.active],
                       outputs=[u, self.r, self.z, self.acc])
+            if cz is not None:
+                cz.apply(self.r, self.z, theta, rz=self.acc)
             wp.launch(K.cg_beta, dim=1, device=dev,
                       inputs=[self.acc, self.rz, self.bb, self.beta, self.tol, self.max_iter, stag],
                       outputs=[self.iters, self.cond, self.rel, self.best])
@@ -238,13 +252,19 @@ class ViscousSolver:
         wp.launch(K.bicg_start, dim=1, device=dev, inputs=[self.acc, self.sc, self.bb],
                   outputs=[self.iters, self.cond, self.best])
 
+        cz = self.coarse
+
         def body_fused():
             self.rows.launch(K.bicg_p, self.n_rows, inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
                              outputs=[self.p, self.phat], vector=True)
+            if cz is not None:
+                cz.apply(self.p, self.phat, theta)
             self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
             wp.launch(K.bicg_s_fused, dim=self.n_rows, device=dev,
                       inputs=[self.acc, self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
                       outputs=[self.s_, self.shat])
+            if cz is not None:
+                cz.apply(self.s_, self.shat, theta)
             self._apply(nb, x, rho, mu, dt, theta, self.shat, self.s_, self.t_, self.acc_t)
             wp.launch(K.bicg_xr_fused, dim=self.n_rows, device=dev,
                       inputs=[self.acc_t, self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind,
@@ -256,10 +276,14 @@ class ViscousSolver:
         def body():
             self.rows.launch(K.bicg_p, self.n_rows, inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
                              outputs=[self.p, self.phat], vector=True)
+            if cz is not None:
+                cz.apply(self.p, self.phat, theta)
             self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
             wp.launch(K.bicg_alpha, dim=1, device=dev, inputs=[self.acc, self.sc])
             self.rows.launch(K.bicg_s, self.n_rows, inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
                              outputs=[self.s_, self.shat], vector=True)
+            if cz is not None:
+                cz.apply(self.s_, self.shat, theta)
             self._apply(nb, x, rho, mu, dt, theta, self.shat, self.s_, self.t_)
             wp.launch(K.bicg_omega, dim=1, device=dev, inputs=[self.acc, self.sc])
             self.rows.launch(K.bicg_xr, self.n_rows,

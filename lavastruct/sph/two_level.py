@@ -1,0 +1,139 @@
+"""Kernels of the two-level (aggregation) preconditioner of the implicit viscous solves (solve/coarse.py).
+
+The fluid unknowns are grouped into aggregates (cells of side H, solve/coarse.py); P (N_f x n_c) is the
+piecewise-constant prolongation (P_iI = 1 when row i is in aggregate I; the kernels call aggregates ci, cj),
+A_c = P^T A P the Galerkin coarse operator and the preconditioner the additive two-level one
+
+    M^-1 r = D^-1 r + P A_c^-1 P^T r
+
+(the coarse space of Nicolaides 1987, SIAM J. Numer. Anal. 24:355, "Deflation of conjugate gradients with
+applications to boundary value problems": piecewise constant on subdomains; the additive two-level Schwarz
+form, here with one-row local solves, i.e. Jacobi: Toselli & Widlund 2005, "Domain Decomposition Methods -
+Algorithms and Theory", Springer, ch. 2, the two-level additive Schwarz operator with a coarse space). A_c^-1 is dense, of the
+coarse size n_c (at most solver.linear.coarse_max), inverted on the host when the coarse operator is refreshed.
+
+Units: the Krylov vectors are velocities [m/s] times masses [kg] (the residual of m (I - theta dt V) u = m b);
+A [kg], A_c^-1 [1/kg]. The coarse vectors are vec3 (one per velocity component, as the fine ones).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .kernels import FLUID
+from .rows import Rows, row_of
+from .viscous_implicit import Q_RZ, cw, ell_row_stride, is_unknown
+
+
+@wp.kernel
+def mirror_index(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=wp.int32), n_fluid: int,
+                 mirror_of: wp.array(dtype=wp.int32)):
+    """mirror_of[b - n_fluid] = t for the wet wall particle b = wet_rows[t] (t < n_wet); mirror_of is -1 first."""
+    t = wp.tid()
+    if t < n_wet[0]:
+        mirror_of[wet_rows[t] - n_fluid] = t
+
+
+@wp.kernel
+def coarse_assemble(agg: wp.array(dtype=wp.int32), cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
+                    count: wp.array(dtype=wp.int32), k_max: int, wcols: wp.array(dtype=wp.int32),
+                    wvals: wp.array(dtype=float), wcount: wp.array(dtype=wp.int32), k_wall: int, ss: int,
+                    mirror_of: wp.array(dtype=wp.int32), bcols: wp.array(dtype=wp.int32),
+                    bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32), k_b: int, ss_b: int,
+                    n_fluid: int, wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float),
+                    kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), nc_max: int,
+                    ac: wp.array(dtype=wp.float64)):
+    """ac[ci * nc_max + cj] += sum over rows i of aggregate ci and their entries of column j in aggregate cj of
+    A_ij, A the operator apply_assembled applies (sph/viscous_implicit.py):
+    A_ii = m_i (1 + wall_diag_i + sum_e vals_e), A_ij = -m_i vals_e (fluid neighbour j), and through the
+    implicit wall mirror A_if += m_i wvals_ib bvals_bf (wall particle b, fluid f of its mirror row).
+    A launch over the fluid rows, once per refresh (float64 atomics)."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        return
+    ci = agg[i]
+    if ci < 0:
+        return
+    mi = wp.float64(mass[i])
+    base = i * ell_row_stride(k_max, ss)
+    diag = wp.float64(1.0) + wp.float64(wall_diag[i])
+    for e in range(count[i]):
+        k = base + e * ss
+        v = wp.float64(vals[k])
+        diag += v
+        cj = agg[cols[k]]
+        if cj >= 0:
+            wp.atomic_add(ac, ci * nc_max + cj, -mi * v)
+    wp.atomic_add(ac, ci * nc_max + ci, mi * diag)
+    if k_wall > 0:
+        wb = i * ell_row_stride(k_wall, ss)
+        for n in range(wcount[i]):
+            b = wcols[wb + n * ss]
+            c = mi * wp.float64(wvals[wb + n * ss])
+            t = mirror_of[b - n_fluid]
+            if t >= 0:
+                tb = t * ell_row_stride(k_b, ss_b)
+                for e in range(bcount[t]):
+                    f = bcols[tb + e * ss_b]
+                    cj = agg[f]
+                    if cj >= 0 and kind[f] == FLUID:
+                        wp.atomic_add(ac, ci * nc_max + cj, c * wp.float64(bvals[tb + e * ss_b]))
+
+
+@wp.kernel
+def coarse_restrict(agg: wp.array(dtype=wp.int32), v: wp.array(dtype=wp.vec3), yc: wp.array(dtype=wp.vec3),
+                    rc: wp.array(dtype=wp.vec3)):
+    """rc = P^T v (rc zero on entry: coarse_prolong leaves it so); yc zeroed for coarse_product (its last
+    reader, coarse_prolong, has run). One launch over the fluid rows, not split over CPU threads (the adds of
+    different rows meet in one aggregate)."""
+    i = wp.tid()
+    if i < yc.shape[0]:
+        yc[i] = wp.vec3(0.0, 0.0, 0.0)
+    ci = agg[i]
+    if ci >= 0:
+        wp.atomic_add(rc, ci, v[i])
+
+
+@wp.kernel
+def coarse_product(ainv: wp.array(dtype=float), nc: wp.array(dtype=wp.int32), nc_max: int, chunk: int,
+                   rc: wp.array(dtype=wp.vec3), yc: wp.array(dtype=wp.vec3), rows: Rows):
+    """yc += A_c^-1 rc: thread t takes coarse row ci = t % nc_max over the columns [c chunk, (c + 1) chunk),
+    c = t / nc_max; ainv column-major, leading dimension nc_max (the threads of a warp, consecutive rows, read
+    consecutive entries). Rows and columns from nc[0] on are zero padding and are skipped. A row launch
+    (sph/rows.py) over nc_max x (nc_max / chunk) threads (CPU: chunk = nc_max, one thread a row)."""
+    t = row_of(rows, wp.tid())
+    if t < 0:
+        return
+    ci = t % nc_max
+    c = t / nc_max
+    n = nc[0]
+    if ci >= n:
+        return
+    j0 = c * chunk
+    j1 = wp.min(j0 + chunk, n)
+    if j0 >= j1:
+        return
+    s = wp.vec3(0.0, 0.0, 0.0)
+    for cj in range(j0, j1):
+        s += ainv[cj * nc_max + ci] * rc[cj]
+    wp.atomic_add(yc, ci, s)
+
+
+@wp.kernel
+def coarse_prolong(agg: wp.array(dtype=wp.int32), yc: wp.array(dtype=wp.vec3), with_rz: int,
+                   rc: wp.array(dtype=wp.vec3), z: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d),
+                   rows: Rows):
+    """z += P yc (z holds D^-1 v on entry: the Jacobi part); rc zeroed for the next restriction (no kernel
+    reads it after coarse_product). with_rz != 0 (CG): adds (P^T v) . (A_c^-1 P^T v), the coarse part of
+    v . M^-1 v, to the r.z slots (thread i takes coarse entry i, whose slot i % 64 its part owns). A row
+    launch (sph/rows.py) over the fluid rows."""
+    i = row_of(rows, wp.tid())
+    if i < 0:
+        return
+    if i < rc.shape[0]:
+        if with_rz != 0:
+            wp.atomic_add(acc, Q_RZ, i % 64, cw(rc[i], yc[i]))
+        rc[i] = wp.vec3(0.0, 0.0, 0.0)
+    ci = agg[i]
+    if ci >= 0:
+        z[i] = z[i] + yc[ci]

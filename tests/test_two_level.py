@@ -1,0 +1,184 @@
+"""The two-level preconditioner of the viscous solves (solver.linear.preconditioner = "two_level",
+solve/coarse.py): its coarse inverse is the inverse of P^T A P for the operator the solver applies, the
+operator it derives for the predictor is that solve's (every term of A but the mass is proportional to
+theta dt), solves with it reach the tolerance the Jacobi ones reach (the same answer to within the tolerance)
+in fewer iterations, on both Krylov paths (BiCGSTAB with implicit walls, CG with lagged ones), and a run
+resumed from a checkpoint equals the uninterrupted one bit for bit."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import warp as wp
+
+from lavastruct.scene.loader import load_scene
+from lavastruct.simulation import Simulation
+from lavastruct.sph.kernels import FLUID
+
+ROOT = Path(__file__).resolve().parents[1]
+CRUCIBLE = ROOT / "scenarios" / "crucible_incline.toml"
+DAM = ROOT / "scenarios" / "dam_break_viscous.toml"
+DEVICE = "cpu"
+#: the crucible with the lava at the viscosity cap (issue 12's case), coarse enough for the CPU (1,288 fluid rows)
+CAP = ["fluid.0.temperature=1100", "solver.dp=0.02"]
+TWO = ['solver.linear.preconditioner="two_level"']
+
+
+def _sim(path, overrides):
+    return Simulation(load_scene(path, overrides=list(overrides)), DEVICE)
+
+
+def _linear(sim):
+    return sim.solvers["semi_implicit"].linear
+
+
+def _advance(sim, steps, chunk=10):
+    done = 0
+    while done < steps:
+        sim.advance(min(chunk, steps - done))
+        done += min(chunk, steps - done)
+
+
+def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product():
+    """After a refresh, A_c^-1(theta = 1) applied to P^T A P e gives back e for random coarse vectors e, A the
+    product the solver itself applies (ViscousSolver._apply on the rows of the latest solve, the wall mirror
+    included); the comparison is in float32 (the inverse is stored in float32): 1e-4 of |e| is ~100 float32
+    roundings of the inverse's entries summed over a row of up to a few hundred terms."""
+    sim = _sim(CRUCIBLE, CAP + TWO)
+    _advance(sim, 10)
+    lin = _linear(sim)
+    cz = lin.coarse
+    assert cz.refreshes == 1 and cz.theta == 1.0
+    nc, nf = cz.n_coarse, sim.model.n_fluid
+    agg = cz.agg.numpy()
+    assert nc > 20 and agg[:nf].max() == nc - 1 and np.all(agg[nf:] == -1)
+    assert np.array_equal(np.unique(agg[agg >= 0]), np.arange(nc))  # every aggregate holds a row
+    ainv = cz.ainv[1.0].numpy().reshape(cz.nc_max, cz.nc_max)[:nc, :nc].T.astype(np.float64)  # stored column-major
+    rng = np.random.default_rng(3)
+    st, w = sim.state, sim.work
+    for _ in range(3):
+        e = rng.standard_normal((nc, 3))
+        u = np.zeros((sim.model.n, 3), np.float32)
+        u[agg >= 0] = e[agg[agg >= 0]]
+        ua = wp.array(u, dtype=wp.vec3, device=DEVICE)
+        y = wp.zeros_like(ua)
+        lin._apply(None, st.x, st.rho, w.mu, w.dt, 1.0, ua, ua, y)
+        lin.acc.zero_()
+        yn = y.numpy().astype(np.float64)
+        g = np.zeros((nc, 3))
+        np.add.at(g, agg[agg >= 0], yn[agg >= 0])
+        back = ainv @ g
+        assert np.abs(back - e).max() < 1e-4 * np.abs(e).max()
+
+
+def test_the_assembly_is_linear_in_theta_dt():
+    """The refresh derives the predictor's coarse operator from the corrector's, A(theta) = M + theta dt (...):
+    the stored rows (fluid, wall, wall mirror) of assemble_viscous at theta = 1/2 are half those at theta = 1,
+    exactly (one float32 product by theta dt; halving is exact), the mirror rows are independent of theta."""
+    sim = _sim(CRUCIBLE, CAP + TWO)
+    _advance(sim, 3)
+    lin = _linear(sim)
+    st, w = sim.state, sim.work
+    nb = sim.solvers["semi_implicit"].nb
+    out = {}
+    for th in (0.5, 1.0):
+        lin.solve(nb, w.xh, w.rhoh, w.mu, w.vh, st.active, w.dt, th, st.v, wp.clone(st.v))
+        out[th] = {k: getattr(lin, k).numpy().copy() for k in ("vals", "wvals", "wall_diag", "bvals", "count")}
+    assert np.array_equal(out[0.5]["count"], out[1.0]["count"])
+    for k in ("vals", "wvals", "wall_diag"):
+        assert np.abs(out[1.0][k]).max() > 0
+        np.testing.assert_allclose(2.0 * out[0.5][k], out[1.0][k], rtol=2e-7, atol=0)
+    assert np.array_equal(out[0.5]["bvals"], out[1.0]["bvals"])
+
+
+#: most two-level iterations against Jacobi's: implicit walls (BiCGSTAB) measured 0.55 here, lagged walls (CG, an
+#: easier system: 4.3 Jacobi iterations a solve) 0.79
+BOUND = {"implicit": 0.75, "lagged": 0.9}
+
+
+@pytest.mark.parametrize("walls", ["implicit", "lagged"])
+def test_two_level_reaches_the_jacobi_answer_in_fewer_iterations(walls):
+    """The crucible at the cap, 40 steps after the same 10 (BiCGSTAB with the implicit wall mirror; CG with the
+    walls lagged): the same tolerance (|r|/|b| <= 1.19e-7 per component) reached by both preconditioners, so
+    the velocities agree to what that tolerance leaves (measured 5e-7 and 1.9e-6 of the largest speed; bound
+    1e-5, the difference the tolerance study measured between 1.19e-7 and 1e-5 after 20 steps being 6e-6),
+    positions to 1e-5 dp = 2e-7 m (two float32 ulps of a coordinate near 1 m: measured 0 and 1 ulp); and the
+    two-level solves take at most BOUND of Jacobi's iterations (BiCGSTAB measured 0.64 at this
+    resolution, 0.52 at dp 0.016, at dp 0.008 0.54 with the CPU's 239 aggregates and 0.33 with CUDA's 1,443:
+    the coarse space removes the smooth error Jacobi
+    leaves, whose share grows with dt nu / h^2; a broken coarse correction costs iterations or diverges)."""
+    extra = [] if walls == "implicit" else ["solver.linear.implicit_walls=false"]
+    runs = {}
+    for name, ov in (("jacobi", []), ("two_level", TWO)):
+        sim = _sim(CRUCIBLE, CAP + extra + ov)
+        _advance(sim, 10)
+        lin = _linear(sim)
+        s0 = lin.stats.numpy().copy()
+        _advance(sim, 40)
+        s = lin.stats.numpy()
+        assert s[3] == 0, f"{name}: a solve did not converge"
+        runs[name] = dict(its=(s[1] - s0[1]) / (s[0] - s0[0]), v=sim.in_build_order(sim.state.v.numpy()),
+                          x=sim.in_build_order(sim.state.x.numpy()), method=lin.method,
+                          refreshes=0 if lin.coarse is None else lin.coarse.refreshes)
+    assert runs["jacobi"]["method"] == ("bicgstab" if walls == "implicit" else "cg")
+    assert runs["two_level"]["refreshes"] == 1  # after the first chunk; the next is due 100 steps later
+    nf = load_scene(CRUCIBLE, overrides=CAP).solver.dp
+    vj, vt = runs["jacobi"]["v"], runs["two_level"]["v"]
+    vmax = np.abs(vj).max()
+    assert vmax > 0
+    assert np.abs(vt - vj).max() < 1e-5 * vmax
+    assert np.abs(runs["two_level"]["x"] - runs["jacobi"]["x"]).max() < 1e-5 * nf
+    assert runs["two_level"]["its"] <= BOUND[walls] * runs["jacobi"]["its"], runs
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "lavastruct", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, env={**__import__("os").environ, "LAVASTRUCT_CPU_THREADS": "1"})
+
+
+def test_resume_with_the_two_level_preconditioner_is_bit_identical(tmp_path):
+    """A viscous dam break with refreshes every 20 steps, stopped and resumed from a checkpoint taken between
+    two refreshes (which holds the aggregates, both coarse inverses and the step of the last refresh), writes
+    the uninterrupted run's result.h5 bit for bit (CPU: fixed kernel order)."""
+    ov = ["--set", "output.interval=0.01", "--set", "output.checkpoint_every_steps=30", "--set", "solver.dp=0.04",
+          "--set", 'solver.linear.preconditioner="two_level"', "--set", "solver.linear.coarse_every=20",
+          "--set", "solver.sync_interval=10"]
+    for name, t_end in (("ref", 0.06), ("cut", 0.03)):
+        r = _cli("run", DAM, "--out", tmp_path / name, "--no-progress", *ov, "--set", f"solver.t_end={t_end}")
+        assert r.returncode == 0, r.stderr
+    with h5py.File(tmp_path / "cut" / "checkpoint.h5", "r") as f:
+        c = f["more/coarse_counters"][()]
+        assert c[1] >= 1  # a refresh happened before the checkpoint
+    r = _cli("run", DAM, "--out", tmp_path / "cut", "--no-progress", "--resume", *ov, "--set", "solver.t_end=0.06")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(tmp_path / "ref" / "result.h5", "r") as a, h5py.File(tmp_path / "cut" / "result.h5", "r") as b:
+        assert sorted(a["frames"]) == sorted(b["frames"]) and len(a["frames"]) >= 4
+        for k in a["frames"]:
+            for q in a["frames"][k]:
+                assert np.array_equal(a["frames"][k][q][()], b["frames"][k][q][()], equal_nan=True), (k, q)
+
+
+@pytest.mark.parametrize("key,bad", [("preconditioner", '"ilu"'), ("coarse_max", "-1"), ("coarse_every", "-3"),
+                                     ("coarse_cell", "0")])
+def test_bad_preconditioner_keys_are_exit_2(key, bad, tmp_path):
+    r = _cli("run", DAM, "--out", tmp_path / "o", "--no-progress", "--set", f"solver.linear.{key}={bad}")
+    assert r.returncode == 2, r.stderr
+    assert f"solver.linear.{key}" in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_not_an_unknown_row_has_no_aggregate():
+    """Boundary rows and inactive fluid rows get aggregate -1 (they are not unknowns: is_unknown of
+    sph/viscous_implicit.py), every unknown one an aggregate."""
+    sim = _sim(DAM, ["solver.dp=0.04"] + TWO)
+    _advance(sim, 10)
+    cz = _linear(sim).coarse
+    agg = cz.agg.numpy()
+    kind, active = sim.model.kind.numpy(), sim.state.active.numpy()
+    unknown = (kind == FLUID) & (active != 0)
+    assert np.all(agg[~unknown] == -1) and np.all(agg[unknown] >= 0)
