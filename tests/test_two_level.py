@@ -3,7 +3,8 @@ solve/coarse.py): its coarse inverse is the inverse of P^T A P for the operator 
 operator it derives for the predictor is that solve's (every term of A but the mass is proportional to
 theta dt), solves with it reach the tolerance the Jacobi ones reach (the same answer to within the tolerance)
 in fewer iterations, on both Krylov paths (BiCGSTAB with implicit walls, CG with lagged ones), and a run
-resumed from a checkpoint equals the uninterrupted one bit for bit."""
+resumed from a checkpoint equals the uninterrupted one bit for bit; where A is close to its mass (little
+viscosity) it costs no iterations."""
 
 from __future__ import annotations
 
@@ -44,12 +45,31 @@ def _advance(sim, steps, chunk=10):
         done += min(chunk, steps - done)
 
 
-def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product():
-    """After a refresh, A_c^-1(theta = 1) applied to P^T A P e gives back e for random coarse vectors e, A the
-    product the solver itself applies (ViscousSolver._apply on the rows of the latest solve, the wall mirror
-    included); the comparison is in float32 (the inverse is stored in float32): 1e-4 of |e| is ~100 float32
-    roundings of the inverse's entries summed over a row of up to a few hundred terms."""
+def _force_cuda_layout(sim):
+    """What CUDA runs differently, on the CPU (as tests/test_neighbour_list.py test_cuda_layout_of_the_rows): the
+    ELL slot stride N, the wet wall rows numbered by an atomic count, the fused BiCGSTAB, and the coarse product
+    in chunks of 128 columns a thread (atomic adds of the chunks)."""
+    solver = sim.solvers["semi_implicit"]
+    nb, lin = solver.nb, solver.linear
+    nb.row_stride, nb.slot_stride = 1, sim.model.n
+    lin.ss, lin.ss_b = sim.model.n, sim.model.n_boundary
+    lin.compact_wet, lin.fused = False, True
+    cz = lin.coarse
+    cz.chunk = 128
+    cz.parts = -(-cz.nc_max // cz.chunk)
+
+
+@pytest.mark.parametrize("layout", ["cpu", "cuda"])
+def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product(layout):
+    """After a refresh, the stored coarse operator plus D_c^-1 (D_c: the aggregates' sums of 1 / dinv), applied
+    to P^T A P e, gives back e for random coarse vectors e, A the product the solver itself applies
+    (ViscousSolver._apply on the rows of the latest solve, the wall mirror included): the stored operator is
+    (P^T A P)^-1 - (P^T D P)^-1. The comparison is in float32 (the inverse is stored in float32): 1e-4 of |e| is ~100 float32
+    roundings of the inverse's entries summed over a row of up to a few hundred terms. In CUDA's layout
+    (forced on the CPU) the aggregates are the same and the run's iterations within one a solve of the CPU's."""
     sim = _sim(CRUCIBLE, CAP + TWO)
+    if layout == "cuda":
+        _force_cuda_layout(sim)
     _advance(sim, 10)
     lin = _linear(sim)
     cz = lin.coarse
@@ -59,6 +79,9 @@ def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product():
     assert nc > 20 and agg[:nf].max() == nc - 1 and np.all(agg[nf:] == -1)
     assert np.array_equal(np.unique(agg[agg >= 0]), np.arange(nc))  # every aggregate holds a row
     ainv = cz.ainv[1.0].numpy().reshape(cz.nc_max, cz.nc_max)[:nc, :nc].T.astype(np.float64)  # stored column-major
+    dinv = lin.dinv.numpy().astype(np.float64)
+    dc = np.zeros(nc)
+    np.add.at(dc, agg[agg >= 0], 1.0 / dinv[agg >= 0])
     rng = np.random.default_rng(3)
     st, w = sim.state, sim.work
     for _ in range(3):
@@ -72,8 +95,17 @@ def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product():
         yn = y.numpy().astype(np.float64)
         g = np.zeros((nc, 3))
         np.add.at(g, agg[agg >= 0], yn[agg >= 0])
-        back = ainv @ g
+        back = ainv @ g + g / dc[:, None]
         assert np.abs(back - e).max() < 1e-4 * np.abs(e).max()
+    if layout == "cuda":
+        ref = _sim(CRUCIBLE, CAP + TWO)
+        _advance(ref, 10)
+        assert np.array_equal(_linear(ref).coarse.agg.numpy(), agg)
+        for s_ in (sim, ref):
+            _advance(s_, 20)
+        h, hr = lin.read_history(), _linear(ref).read_history()
+        assert h.shape == hr.shape and np.abs(h[:, 0] - hr[:, 0]).max() <= 1
+        assert lin.stats.numpy()[3] == 0
 
 
 def test_the_assembly_is_linear_in_theta_dt():

@@ -3,7 +3,8 @@
 Jacobi alone leaves the smooth error of (I - theta dt V) u = b to the Krylov loop: the smallest eigenvalue
 of D^-1 A is about 1 / (1 + theta dt sum_j c_ij), so the iterations grow like the square root of dt nu / h^2
 (BiCGSTAB, crucible at the cap: 18 per solve at dp 0.016, 43 at dp 0.008). A coarse space of aggregates
-removes that part: M^-1 = D^-1 + P A_c^-1 P^T, A_c = P^T A P (kernels and references: sph/two_level.py).
+removes that part: M^-1 = D^-1 + P (A_c^-1 - D_c^-1) P^T, A_c = P^T A P, D_c = P^T D P (kernels, derivation
+and references: sph/two_level.py).
 Measured on the crucible at the cap, dp 0.008: 11 iterations instead of 43 for the same corrector system
 (benchmarks/RESULTS.md, session 2026-12-18 night).
 
@@ -13,13 +14,13 @@ How it is kept out of the step (no host work inside a step, CUDA-graph safe):
   there are at most ``coarse_max`` of them); ``agg`` int32 (N,) holds each row's aggregate (-1: not an
   unknown). It is a per-particle array, so a re-sort of the fluid (solve/reorder.py) permutes it with the rows.
 - A_c is assembled on the device from the ELL rows of the latest solve (a corrector, theta = 1, its dt),
-  copied to the host and inverted there (float64) at a refresh: at the start of a chunk, every
+  copied to the host and inverted there (float64), less D_c^-1, at a refresh: at the start of a chunk, every
   ``coarse_every`` steps (and first after the first step: until then A_c^-1 is zero and the preconditioner is
   Jacobi). Between refreshes the particles move and the operator changes, and A_c^-1 is that of the refresh:
   the preconditioner is fixed within every solve (so BiCGSTAB is unchanged) and a little staler each step,
   which costs iterations, never accuracy (every solve still meets its tolerance).
 - The coarse operator of the predictor (theta = 1/2) follows from the corrector's: every term of A but the
-  mass is proportional to theta dt, so A_c(theta) = M_c + theta (A_c(1) - M_c), M_c = P^T M P.
+  mass is proportional to theta dt, so A_c(theta) = M_c + theta (A_c(1) - M_c), M_c = P^T M P, and D_c alike.
 - Every launch has fixed dimensions (n_c read from the device), so the graphs recorded before a refresh
   stay valid after it.
 
@@ -63,7 +64,7 @@ class TwoLevel:
         self.agg = wp.full(m.n, -1, dtype=wp.int32, device=dev)
         #: int32 (n_boundary,) the wall mirror row of each wall particle at the last assembly (-1: dry)
         self.mirror_of = wp.full(max(m.n_boundary, 1), -1, dtype=wp.int32, device=dev)
-        #: float32 (nc_max^2,) A_c^-1 [1/kg] column-major (leading dimension nc_max), for theta = 1/2 and 1
+        #: float32 (nc_max^2,) A_c^-1 - D_c^-1 [1/kg] column-major (leading dimension nc_max), theta = 1/2 and 1
         self.ainv = {0.5: wp.zeros(self.nc_max * self.nc_max, dtype=float, device=dev),
                      1.0: wp.zeros(self.nc_max * self.nc_max, dtype=float, device=dev)}
         self._ac = wp.zeros(self.nc_max * self.nc_max, dtype=wp.float64, device=dev)
@@ -84,7 +85,7 @@ class TwoLevel:
 
     # -- in the solve (launches only) ---------------------------------------------------------
     def apply(self, v, z, theta: float, rz=None):
-        """z += P A_c(theta)^-1 P^T v (z holds D^-1 v: the additive two-level preconditioner); ``rz`` (CG): the
+        """z += P (A_c^-1 - D_c^-1)(theta) P^T v (z holds D^-1 v: sph/two_level.py); ``rz`` (CG): the
         reduction slots that get the coarse part of v . M^-1 v."""
         m, lin = self.model, self.linear
         th = 0.5 if theta < 0.75 else 1.0
@@ -136,11 +137,15 @@ class TwoLevel:
         mass = m.mass.numpy()[:n]
         mc = np.bincount(agg[idx], weights=mass[idx].astype(np.float64), minlength=nc)
         a1 = ac - np.diag(mc)  # the theta dt part of the latest assembly
+        dinv = lin.dinv.numpy()[:n]  # 1 / D of the latest assembly (assemble_viscous), D = M + theta dt (...)
+        dc = np.bincount(agg[idx], weights=1.0 / dinv[idx].astype(np.float64), minlength=nc)
         out = {}
         try:
             for th in (0.5, 1.0):
                 ath = np.diag(mc) + (th / self.theta) * a1
-                inv_t = np.linalg.inv(ath).T  # column-major: entry (I, J) at J * nc_max + I
+                # A_c^-1 - D_c^-1: the coarse space's share of D^-1 taken out (module docstring)
+                inv = np.linalg.inv(ath) - np.diag(1.0 / (mc + (th / self.theta) * (dc - mc)))
+                inv_t = inv.T  # column-major: entry (I, J) at J * nc_max + I
                 full = np.zeros((self.nc_max, self.nc_max), np.float32)
                 full[:nc, :nc] = inv_t
                 out[th] = full

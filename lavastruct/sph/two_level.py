@@ -2,15 +2,21 @@
 
 The fluid unknowns are grouped into aggregates (cells of side H, solve/coarse.py); P (N_f x n_c) is the
 piecewise-constant prolongation (P_iI = 1 when row i is in aggregate I; the kernels call aggregates ci, cj),
-A_c = P^T A P the Galerkin coarse operator and the preconditioner the additive two-level one
+A_c = P^T A P the Galerkin coarse operator, D_c = P^T D P the aggregates' sums of the Jacobi diagonal, and the
+preconditioner
 
-    M^-1 r = D^-1 r + P A_c^-1 P^T r
+    M^-1 r = D^-1 r + P (A_c^-1 - D_c^-1) P^T r
 
-(the coarse space of Nicolaides 1987, SIAM J. Numer. Anal. 24:355, "Deflation of conjugate gradients with
-applications to boundary value problems": piecewise constant on subdomains; the additive two-level Schwarz
-form, here with one-row local solves, i.e. Jacobi: Toselli & Widlund 2005, "Domain Decomposition Methods -
-Algorithms and Theory", Springer, ch. 2, the two-level additive Schwarz operator with a coarse space). A_c^-1 is dense, of the
-coarse size n_c (at most solver.linear.coarse_max), inverted on the host when the coarse operator is refreshed.
+the coarse space of Nicolaides 1987 (SIAM J. Numer. Anal. 24:355, "Deflation of conjugate gradients with
+applications to boundary value problems": piecewise constant on subdomains) added to Jacobi. With A_c^-1
+alone this is the additive two-level Schwarz preconditioner with one-row local solves (Toselli & Widlund
+2005, "Domain Decomposition Methods - Algorithms and Theory", Springer, ch. 2); it corrects the smooth error
+twice where A is close to its mass (little viscosity: D^-1 already inverts it), which doubled the
+iterations of lava_drop. The multiplicative form D^-1 + P A_c^-1 P^T (I - A D^-1) does not, at one more
+product an application; - D_c^-1 is that form with A D^-1 replaced by its value on the coarse space,
+P^T A D^-1 P = A_c D_c^-1 where D is constant on each aggregate (so the coarse part vanishes for A = M and
+is A_c^-1 where theta dt nu / h^2 is large), at no cost in the loop. A_c^-1 - D_c^-1 is dense, of the
+coarse size n_c (at most solver.linear.coarse_max), formed on the host when the coarse operator is refreshed.
 
 Units: the Krylov vectors are velocities [m/s] times masses [kg] (the residual of m (I - theta dt V) u = m b);
 A [kg], A_c^-1 [1/kg]. The coarse vectors are vec3 (one per velocity component, as the fine ones).
