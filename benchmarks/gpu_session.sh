@@ -141,8 +141,10 @@ if [ "$part" = precond ] || [ "$part" = cap+precond ]; then
   for dp in ${PRECOND_DP:-0.008}; do
     timeout ${PRECOND_TIMEOUT:-300} python3 benchmarks/run.py scenarios/crucible_incline.toml --device cuda:0 --dp $dp \
       --set fluid.0.temperature=1100 --steps ${PRECOND_STEPS:-300} --warmup 110 --timeout 120 \
-      --variant jacobi=semi_implicit --variant two_level=semi_implicit \
-      --set 'solver.linear.preconditioner="two_level"' \
+      --variant jacobi=semi_implicit --set 'solver.linear.preconditioner="jacobi"' \
+      --variant two_level=semi_implicit --set 'solver.linear.preconditioner="two_level"' \
+      --variant two_level_512=semi_implicit --set 'solver.linear.preconditioner="two_level"' \
+      --set solver.linear.coarse_max=512 \
       --out "$OUT/run_crucible_cap_precond_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -4
   done
 fi

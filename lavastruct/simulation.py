@@ -214,7 +214,7 @@ class Simulation:
             put(si.linear.stats, "linear_stats")
             si.linear._read = int(arrays["linear_stats"][0])
         if si is not None and si.linear.coarse is not None:
-            si.linear.coarse.restore(arrays)
+            si.linear.coarse.restore(arrays, path)
         if self.probes is not None and "probes_next_t" in arrays:
             put(self.probes.next_t, "probes_next_t")
         if self.coupling is not None:

@@ -28,6 +28,7 @@ DEVICE = "cpu"
 #: the crucible with the lava at the viscosity cap (issue 12's case), coarse enough for the CPU (1,288 fluid rows)
 CAP = ["fluid.0.temperature=1100", "solver.dp=0.02"]
 TWO = ['solver.linear.preconditioner="two_level"']
+JACOBI = ['solver.linear.preconditioner="jacobi"']  # explicit: the crucible's scene asks for two_level
 
 
 def _sim(path, overrides):
@@ -146,7 +147,7 @@ def test_two_level_reaches_the_jacobi_answer_in_fewer_iterations(walls):
     leaves, whose share grows with dt nu / h^2; a broken coarse correction costs iterations or diverges)."""
     extra = [] if walls == "implicit" else ["solver.linear.implicit_walls=false"]
     runs = {}
-    for name, ov in (("jacobi", []), ("two_level", TWO)):
+    for name, ov in (("jacobi", JACOBI), ("two_level", TWO)):
         sim = _sim(CRUCIBLE, CAP + extra + ov)
         _advance(sim, 10)
         lin = _linear(sim)

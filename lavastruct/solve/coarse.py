@@ -89,12 +89,13 @@ class TwoLevel:
         reduction slots that get the coarse part of v . M^-1 v."""
         m, lin = self.model, self.linear
         th = 0.5 if theta < 0.75 else 1.0
-        wp.launch(K2.coarse_restrict, dim=lin.n_rows, device=m.device, inputs=[self.agg, v, self.yc],
-                  outputs=[self.rc])
+        wp.launch(K2.coarse_restrict, dim=lin.n_rows, device=m.device,
+                  inputs=[self.agg, m.kind, lin.active, v, self.yc], outputs=[self.rc])
         # split over CPU threads by coarse row (each row its own sum, one thread: the atomic add is a store)
         lin.rows.launch(K2.coarse_product, self.nc_max * self.parts,
                         inputs=[self.ainv[th], self.nc, self.nc_max, self.chunk, self.rc], outputs=[self.yc])
-        lin.rows.launch(K2.coarse_prolong, lin.n_rows, inputs=[self.agg, self.yc, 0 if rz is None else 1],
+        lin.rows.launch(K2.coarse_prolong, lin.n_rows,
+                        inputs=[self.agg, m.kind, lin.active, self.yc, 0 if rz is None else 1],
                         outputs=[self.rc, z, lin.acc if rz is None else rz], vector=True)
 
     # -- between chunks (host) ------------------------------------------------------------------
@@ -125,7 +126,7 @@ class TwoLevel:
         self.agg.assign(agg)
         self.mirror_of.fill_(-1)
         if lin.implicit_walls:
-            wp.launch(K2.mirror_index, dim=max(m.n_boundary, 1), device=m.device,
+            wp.launch(K2.coarse_mirror_index, dim=max(m.n_boundary, 1), device=m.device,
                       inputs=[lin.wet_rows, lin.n_wet, m.n_fluid], outputs=[self.mirror_of])
         self._ac.zero_()
         wp.launch(K2.coarse_assemble, dim=n, device=m.device,
@@ -172,11 +173,21 @@ class TwoLevel:
                 out[name] = self.ainv[th].numpy().reshape(self.nc_max, self.nc_max)[:nc, :nc].copy()
         return out
 
-    def restore(self, arrays: dict):
+    def restore(self, arrays: dict, path=""):
+        """Load ``checkpoint_arrays``' output; a checkpoint without them (Jacobi, or before the first refresh)
+        leaves the preconditioner as built (Jacobi until its first refresh)."""
+        from ..errors import SceneError
+
         c = arrays.get("coarse_counters")
         if c is None:
             return
-        self.refreshed_at, self.refreshes, nc = int(c[0]), int(c[1]), int(c[2])
+        nc = int(c[2])
+        agg = arrays.get("coarse_agg")
+        if nc > self.nc_max or (nc and (agg is None or agg.shape != (self.model.n,) or
+                                        arrays.get("coarse_ainv_one", np.zeros(0)).shape != (nc, nc))):
+            raise SceneError(f"{path}: the two-level preconditioner's arrays do not fit this scene ({nc} aggregates, "
+                             f"at most {self.nc_max}); cannot resume")
+        self.refreshed_at, self.refreshes = int(c[0]), int(c[1])
         self.theta = None if c[3] < 0 else float(c[3])
         self.h_coarse = float(c[4])
         self.n_coarse = nc

@@ -32,7 +32,7 @@ from .viscous_implicit import Q_RZ, cw, ell_row_stride, is_unknown
 
 
 @wp.kernel
-def mirror_index(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=wp.int32), n_fluid: int,
+def coarse_mirror_index(wet_rows: wp.array(dtype=wp.int32), n_wet: wp.array(dtype=wp.int32), n_fluid: int,
                  mirror_of: wp.array(dtype=wp.int32)):
     """mirror_of[b - n_fluid] = t for the wet wall particle b = wet_rows[t] (t < n_wet); mirror_of is -1 first."""
     t = wp.tid()
@@ -87,16 +87,16 @@ def coarse_assemble(agg: wp.array(dtype=wp.int32), cols: wp.array(dtype=wp.int32
 
 
 @wp.kernel
-def coarse_restrict(agg: wp.array(dtype=wp.int32), v: wp.array(dtype=wp.vec3), yc: wp.array(dtype=wp.vec3),
-                    rc: wp.array(dtype=wp.vec3)):
-    """rc = P^T v (rc zero on entry: coarse_prolong leaves it so); yc zeroed for coarse_product (its last
-    reader, coarse_prolong, has run). One launch over the fluid rows, not split over CPU threads (the adds of
-    different rows meet in one aggregate)."""
+def coarse_restrict(agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                    v: wp.array(dtype=wp.vec3), yc: wp.array(dtype=wp.vec3), rc: wp.array(dtype=wp.vec3)):
+    """rc = P^T v over the unknown rows (rc zero on entry: coarse_prolong leaves it so); yc zeroed for
+    coarse_product (its last reader, coarse_prolong, has run). One launch over the fluid rows, not split over
+    CPU threads (the adds of different rows meet in one aggregate)."""
     i = wp.tid()
     if i < yc.shape[0]:
         yc[i] = wp.vec3(0.0, 0.0, 0.0)
     ci = agg[i]
-    if ci >= 0:
+    if ci >= 0 and is_unknown(i, kind, active):
         wp.atomic_add(rc, ci, v[i])
 
 
@@ -126,13 +126,14 @@ def coarse_product(ainv: wp.array(dtype=float), nc: wp.array(dtype=wp.int32), nc
 
 
 @wp.kernel
-def coarse_prolong(agg: wp.array(dtype=wp.int32), yc: wp.array(dtype=wp.vec3), with_rz: int,
-                   rc: wp.array(dtype=wp.vec3), z: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d),
-                   rows: Rows):
-    """z += P yc (z holds D^-1 v on entry: the Jacobi part); rc zeroed for the next restriction (no kernel
-    reads it after coarse_product). with_rz != 0 (CG): adds (P^T v) . (A_c^-1 P^T v), the coarse part of
-    v . M^-1 v, to the r.z slots (thread i takes coarse entry i, whose slot i % 64 its part owns). A row
-    launch (sph/rows.py) over the fluid rows."""
+def coarse_prolong(agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                   yc: wp.array(dtype=wp.vec3), with_rz: int, rc: wp.array(dtype=wp.vec3), z: wp.array(dtype=wp.vec3),
+                   acc: wp.array2d(dtype=wp.vec3d), rows: Rows):
+    """z += P yc on the unknown rows (z holds D^-1 v on entry: the Jacobi part; a row that stopped being an
+    unknown since the refresh keeps its zero); rc zeroed for the next restriction (no kernel reads it after
+    coarse_product). with_rz != 0 (CG): adds (P^T v) . ((A_c^-1 - D_c^-1) P^T v), the coarse part of
+    v . M^-1 v, to the r.z slots (thread i takes coarse entry i, whose slot i % 64 its part owns). A row launch
+    (sph/rows.py) over the fluid rows."""
     i = row_of(rows, wp.tid())
     if i < 0:
         return
@@ -141,5 +142,5 @@ def coarse_prolong(agg: wp.array(dtype=wp.int32), yc: wp.array(dtype=wp.vec3), w
             wp.atomic_add(acc, Q_RZ, i % 64, cw(rc[i], yc[i]))
         rc[i] = wp.vec3(0.0, 0.0, 0.0)
     ci = agg[i]
-    if ci >= 0:
+    if ci >= 0 and is_unknown(i, kind, active):
         z[i] = z[i] + yc[ci]

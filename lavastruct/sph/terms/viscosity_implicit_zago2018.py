@@ -11,7 +11,9 @@ lavastruct/sph/viscous_implicit.py: assemble_viscous (rows, wall terms, Jacobi p
 apply_assembled or apply_matrix_free (the product), cg_* / bicg_* (the iterations), cg_record, and
 wall_mirror_assemble / wall_mirror_apply for implicit walls; the initial guesses extrapolated in time
 (solver.linear.extrapolate) by lavastruct/solve/initial_guess.py: guess_extrapolate_time (predictor),
-guess_extrapolate_half (corrector).
+guess_extrapolate_half (corrector); the two-level preconditioner (solver.linear.preconditioner = "two_level",
+lavastruct/solve/coarse.py) by lavastruct/sph/two_level.py: coarse_restrict / coarse_product / coarse_prolong
+in the iterations, coarse_mirror_index / coarse_assemble at its refreshes.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ def _implicit_kernels(scene) -> tuple[str, ...]:
     out = ("assemble_viscous", "apply_assembled" if lin.operator == "assembled" else "apply_matrix_free")
     if lin.warm_start and lin.extrapolate:
         out += ("guess_extrapolate_time", "guess_extrapolate_half")
+    if lin.preconditioner == "two_level":
+        out += ("coarse_*",)
     if implicit_walls(scene):
         return out + ("wall_mirror_assemble", "wall_mirror_apply", "bicg_*", "cg_record")
     return out + ("cg_*",)
