@@ -391,6 +391,12 @@ def estimate_memory(scene, n: int | None = None) -> dict:
     particles = lat if n is None else int(n)
     n_solvers = 2 if scene.solver.scheme == "auto" else 1
     dev_arrays = int(particles * device_bytes_per_particle(scene))
+    lin = scene.solver.linear
+    if lin.preconditioner == "two_level" and scene.solver.scheme in ("semi_implicit", "auto"):
+        from .solve.coarse import AUTO_MAX
+
+        k = lin.coarse_max or AUTO_MAX["cuda"]  # auto: the larger (CUDA's), an upper bound
+        dev_arrays += 16 * k * k  # two float32 inverses and the float64 assembly buffer (solve/coarse.py)
     if scene.body:  # coupling: per body particle (index, frame offsets, normals, depth, force) and Newton's
         # model and collision pipeline (contact buffers of a fixed size: ~0.5 MB measured)
         dev_arrays += 44 * (body_particles_estimate(scene) if nbb is None else nbb)

@@ -151,7 +151,8 @@ class Stepper:
             self.step(key)
         self.steps_by_scheme[self.scheme] += n
         coarse = self.coarse
-        if n > 0 and coarse is not None and coarse.due(self.total_steps()):
+        # after a semi-implicit chunk only: its last solve's rows are numbered as the fluid is now
+        if n > 0 and coarse is not None and self.scheme == "semi_implicit" and coarse.due(self.total_steps()):
             coarse.refresh(self.state, self.total_steps())
 
     @property

@@ -62,11 +62,12 @@ def _force_cuda_layout(sim):
 
 @pytest.mark.parametrize("layout", ["cpu", "cuda"])
 def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product(layout):
-    """After a refresh, the stored coarse operator plus D_c^-1 (D_c: the aggregates' sums of 1 / dinv), applied
-    to P^T A P e, gives back e for random coarse vectors e, A the product the solver itself applies
-    (ViscousSolver._apply on the rows of the latest solve, the wall mirror included): the stored operator is
-    (P^T A P)^-1 - (P^T D P)^-1. The comparison is in float32 (the inverse is stored in float32): 1e-4 of |e| is ~100 float32
-    roundings of the inverse's entries summed over a row of up to a few hundred terms. In CUDA's layout
+    """After a refresh, the stored coarse inverse applied to P^T A P e gives back e for random coarse vectors e,
+    A the product the solver itself applies (ViscousSolver._apply on the rows of the latest solve, theta = 1,
+    the wall mirror included); the predictor's inverse (derived, not assembled) does the same for the rows a
+    theta = 1/2 solve of the same stage assembles; D_c of that solve is the aggregates' sums of 1 / dinv. The
+    comparison is in float32 (the inverse is stored in float32): 1e-4 of |e| is ~100 float32 roundings of the
+    inverse's entries summed over a row of up to a few hundred terms. In CUDA's layout
     (forced on the CPU) the aggregates are the same and the run's iterations within one a solve of the CPU's."""
     sim = _sim(CRUCIBLE, CAP + TWO)
     if layout == "cuda":
@@ -79,29 +80,39 @@ def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product(lay
     agg = cz.agg.numpy()
     assert nc > 20 and agg[:nf].max() == nc - 1 and np.all(agg[nf:] == -1)
     assert np.array_equal(np.unique(agg[agg >= 0]), np.arange(nc))  # every aggregate holds a row
-    ainv = cz.ainv[1.0].numpy().reshape(cz.nc_max, cz.nc_max)[:nc, :nc].T.astype(np.float64)  # stored column-major
+    ainv = cz.ainv[1.0].numpy()[:nc, :nc].T.astype(np.float64)  # stored transposed
+    rng = np.random.default_rng(3)
+    st, w = sim.state, sim.work
+
+    def check(inverse, theta):
+        for _ in range(3):
+            e = rng.standard_normal((nc, 3))
+            u = np.zeros((sim.model.n, 3), np.float32)
+            u[agg >= 0] = e[agg[agg >= 0]]
+            ua = wp.array(u, dtype=wp.vec3, device=DEVICE)
+            y = wp.zeros_like(ua)
+            lin._apply(None, st.x, st.rho, w.mu, w.dt, theta, ua, ua, y)
+            lin.acc.zero_()
+            yn = y.numpy().astype(np.float64)
+            g = np.zeros((nc, 3))
+            np.add.at(g, agg[agg >= 0], yn[agg >= 0])
+            assert np.abs(inverse @ g - e).max() < 1e-4 * np.abs(e).max()
+
+    check(ainv, 1.0)
+    # the predictor's: assemble theta = 1/2 rows at the corrector's stage (the refresh's), then the same check
+    sol = sim.solvers["semi_implicit"]
+    lin.solve(sol.nb, w.xh, w.rhoh, w.mu, w.vh, st.active, w.dt, 0.5, st.v, wp.clone(st.v))
+    check(cz.ainv[0.5].numpy()[:nc, :nc].T.astype(np.float64), 0.5)
     dinv = lin.dinv.numpy().astype(np.float64)
     dc = np.zeros(nc)
     np.add.at(dc, agg[agg >= 0], 1.0 / dinv[agg >= 0])
-    rng = np.random.default_rng(3)
-    st, w = sim.state, sim.work
-    for _ in range(3):
-        e = rng.standard_normal((nc, 3))
-        u = np.zeros((sim.model.n, 3), np.float32)
-        u[agg >= 0] = e[agg[agg >= 0]]
-        ua = wp.array(u, dtype=wp.vec3, device=DEVICE)
-        y = wp.zeros_like(ua)
-        lin._apply(None, st.x, st.rho, w.mu, w.dt, 1.0, ua, ua, y)
-        lin.acc.zero_()
-        yn = y.numpy().astype(np.float64)
-        g = np.zeros((nc, 3))
-        np.add.at(g, agg[agg >= 0], yn[agg >= 0])
-        back = ainv @ g + g / dc[:, None]
-        assert np.abs(back - e).max() < 1e-4 * np.abs(e).max()
+    np.testing.assert_allclose(cz.dc.numpy()[:nc, 0], dc, rtol=1e-5)  # float32 sums of ~20 terms
     if layout == "cuda":
         ref = _sim(CRUCIBLE, CAP + TWO)
         _advance(ref, 10)
         assert np.array_equal(_linear(ref).coarse.agg.numpy(), agg)
+        lin.read_history()  # from here, the same solves in both (the theta = 1/2 one above was this run's only)
+        _linear(ref).read_history()
         for s_ in (sim, ref):
             _advance(s_, 20)
         h, hr = lin.read_history(), _linear(ref).read_history()
@@ -125,7 +136,7 @@ def test_the_assembly_is_linear_in_theta_dt():
     assert np.array_equal(out[0.5]["count"], out[1.0]["count"])
     for k in ("vals", "wvals", "wall_diag"):
         assert np.abs(out[1.0][k]).max() > 0
-        np.testing.assert_allclose(2.0 * out[0.5][k], out[1.0][k], rtol=2e-7, atol=0)
+        assert np.array_equal(2.0 * out[0.5][k], out[1.0][k]), k
     assert np.array_equal(out[0.5]["bvals"], out[1.0]["bvals"])
 
 
@@ -151,11 +162,17 @@ def test_two_level_reaches_the_jacobi_answer_in_fewer_iterations(walls):
         sim = _sim(CRUCIBLE, CAP + extra + ov)
         _advance(sim, 10)
         lin = _linear(sim)
-        s0 = lin.stats.numpy().copy()
-        _advance(sim, 40)
-        s = lin.stats.numpy()
-        assert s[3] == 0, f"{name}: a solve did not converge"
-        runs[name] = dict(its=(s[1] - s0[1]) / (s[0] - s0[0]), v=sim.in_build_order(sim.state.v.numpy()),
+        lin.read_history()
+        its = []
+        for _ in range(4):  # chunks of 10 steps: 20 solves, within the history's ring
+            _advance(sim, 10)
+            its.append(lin.read_history()[:, 0])
+        its = np.concatenate(its)
+        assert lin.stats.numpy()[3] == 0, f"{name}: a solve did not converge"
+        assert its.size == 80
+        # predictor (theta = 1/2) and corrector solves alternate
+        runs[name] = dict(its=np.array([its[0::2].mean(), its[1::2].mean()]),
+                          v=sim.in_build_order(sim.state.v.numpy()),
                           x=sim.in_build_order(sim.state.x.numpy()), method=lin.method,
                           refreshes=0 if lin.coarse is None else lin.coarse.refreshes)
     assert runs["jacobi"]["method"] == ("bicgstab" if walls == "implicit" else "cg")
@@ -166,7 +183,8 @@ def test_two_level_reaches_the_jacobi_answer_in_fewer_iterations(walls):
     assert vmax > 0
     assert np.abs(vt - vj).max() < 1e-5 * vmax
     assert np.abs(runs["two_level"]["x"] - runs["jacobi"]["x"]).max() < 1e-5 * nf
-    assert runs["two_level"]["its"] <= BOUND[walls] * runs["jacobi"]["its"], runs
+    assert np.all(runs["two_level"]["its"] <= BOUND[walls] * runs["jacobi"]["its"]), \
+        (runs["jacobi"]["its"], runs["two_level"]["its"])
 
 
 def _cli(*args):
@@ -175,12 +193,13 @@ def _cli(*args):
 
 
 def test_resume_with_the_two_level_preconditioner_is_bit_identical(tmp_path):
-    """A viscous dam break with refreshes every 20 steps, stopped and resumed from a checkpoint taken between
-    two refreshes (which holds the aggregates, both coarse inverses and the step of the last refresh), writes
-    the uninterrupted run's result.h5 bit for bit (CPU: fixed kernel order)."""
+    """A viscous dam break with refreshes every 20 steps and re-sorts of the fluid every 10 (which permute the
+    aggregates with the rows), stopped and resumed from a checkpoint taken between two refreshes (which holds
+    the aggregates, both coarse inverses and the step of the last refresh), writes the uninterrupted run's
+    result.h5 bit for bit (CPU: fixed kernel order)."""
     ov = ["--set", "output.interval=0.01", "--set", "output.checkpoint_every_steps=30", "--set", "solver.dp=0.04",
           "--set", 'solver.linear.preconditioner="two_level"', "--set", "solver.linear.coarse_every=20",
-          "--set", "solver.sync_interval=10"]
+          "--set", "solver.sync_interval=10", "--set", "solver.resort_every=10"]
     for name, t_end in (("ref", 0.06), ("cut", 0.03)):
         r = _cli("run", DAM, "--out", tmp_path / name, "--no-progress", *ov, "--set", f"solver.t_end={t_end}")
         assert r.returncode == 0, r.stderr
@@ -196,6 +215,14 @@ def test_resume_with_the_two_level_preconditioner_is_bit_identical(tmp_path):
                 assert np.array_equal(a["frames"][k][q][()], b["frames"][k][q][()], equal_nan=True), (k, q)
 
 
+def test_two_level_with_the_matrix_free_operator_is_exit_2(tmp_path):
+    r = _cli("run", DAM, "--out", tmp_path / "o", "--no-progress", "--set", 'solver.linear.preconditioner="two_level"',
+             "--set", 'solver.linear.operator="matrix_free"')
+    assert r.returncode == 2, r.stderr
+    assert "solver.linear.preconditioner" in r.stderr and "assembled" in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("key,bad", [("preconditioner", '"ilu"'), ("coarse_max", "-1"), ("coarse_every", "-3"),
                                      ("coarse_cell", "0")])
 def test_bad_preconditioner_keys_are_exit_2(key, bad, tmp_path):
@@ -205,9 +232,10 @@ def test_bad_preconditioner_keys_are_exit_2(key, bad, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-def test_not_an_unknown_row_has_no_aggregate():
-    """Boundary rows and inactive fluid rows get aggregate -1 (they are not unknowns: is_unknown of
-    sph/viscous_implicit.py), every unknown one an aggregate."""
+def test_boundary_rows_have_no_aggregate():
+    """Boundary rows get aggregate -1 (they are not unknowns: is_unknown of sph/viscous_implicit.py), every
+    unknown fluid row an aggregate (no fluid row is inactive here: the inactive case is the same is_unknown
+    test, in coarse_restrict / coarse_prolong / coarse_diag too)."""
     sim = _sim(DAM, ["solver.dp=0.04"] + TWO)
     _advance(sim, 10)
     cz = _linear(sim).coarse

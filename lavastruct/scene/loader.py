@@ -209,6 +209,9 @@ def _semantic_checks(scene: S.Scene, scene_dir: Path, errors: list[str]) -> None
                 errors.append(f"material.viscosity.yield_stress_law: 'dragoni1989' in a scene without a temperature "
                               f"field is evaluated once at the fluid's temperature, but the fluid regions start at "
                               f"{temps} K; give them one temperature or simulate heat ([heat])")
+    if s.linear.preconditioner == "two_level" and s.linear.operator != "assembled":
+        errors.append('solver.linear.preconditioner: "two_level" builds its coarse operator from the assembled rows; '
+                      'it needs solver.linear.operator = "assembled", got "matrix_free"')
     if s.boundary_layers * s.dp < 2 * s.h_factor * s.dp * 0.99:
         errors.append(f"solver.boundary_layers: {s.boundary_layers} layers ({s.boundary_layers * s.dp:.4g} m) do not "
                       f"cover the kernel support 2h = {2 * s.h_factor * s.dp:.4g} m; use at least "

@@ -206,7 +206,7 @@ class ViscousSolver:
                          outputs=[self.cols, self.vals, self.count, self.wcols, self.wvals, self.wcount,
                                   self.wall_diag, self.wall_rhs, self.dinv, Private(self.overflow, "sum")])
         if self.coarse is not None:
-            self.coarse.theta = float(theta)  # the latest assembly's (a refresh reads these rows)
+            self.coarse.prepare(theta)  # D_c of this assembly; its theta for a refresh
         self._apply(nb, x, rho, mu, dt, theta, u, u, self.ap)
         self.acc.zero_()
         stag = 1 if self.stagnation else 0

@@ -2,8 +2,8 @@
 
 The fluid unknowns are grouped into aggregates (cells of side H, solve/coarse.py); P (N_f x n_c) is the
 piecewise-constant prolongation (P_iI = 1 when row i is in aggregate I; the kernels call aggregates ci, cj),
-A_c = P^T A P the Galerkin coarse operator, D_c = P^T D P the aggregates' sums of the Jacobi diagonal, and the
-preconditioner
+A_c = P^T A P the Galerkin coarse operator, D_c = P^T D P the aggregates' sums of the Jacobi diagonal
+(coarse_diag, every solve), and the preconditioner
 
     M^-1 r = D^-1 r + P (A_c^-1 - D_c^-1) P^T r
 
@@ -15,8 +15,16 @@ twice where A is close to its mass (little viscosity: D^-1 already inverts it), 
 iterations of lava_drop. The multiplicative form D^-1 + P A_c^-1 P^T (I - A D^-1) does not, at one more
 product an application; - D_c^-1 is that form with A D^-1 replaced by its value on the coarse space,
 P^T A D^-1 P = A_c D_c^-1 where D is constant on each aggregate (so the coarse part vanishes for A = M and
-is A_c^-1 where theta dt nu / h^2 is large), at no cost in the loop. A_c^-1 - D_c^-1 is dense, of the
-coarse size n_c (at most solver.linear.coarse_max), formed on the host when the coarse operator is refreshed.
+is A_c^-1 where theta dt nu / h^2 is large), at no cost in the loop. With D_c from the same D as the D^-1
+part, M^-1 is symmetric positive definite for any symmetric positive definite A_c (per aggregate,
+(sum_i x_i)^2 <= (sum_i x_i^2 / d_i)(sum_i d_i), so D^-1 - P D_c^-1 P^T is semi-definite and P^T x != 0 on its
+null space), so CG stays valid when A_c^-1 is that of an earlier refresh. A_c^-1 is dense, of the coarse size
+n_c (at most solver.linear.coarse_max), inverted on the host when the coarse operator is refreshed; D_c is
+summed on the device from the solve's own D at every solve.
+
+The coarse vectors rc, yc and dc are two-dimensional (nc_max, 1), as the inverse is (nc_max, nc_max): no coarse
+array can be taken for a per-particle one, whatever the particle count (solve/reorder.py permutes the 1-D arrays
+of N rows).
 
 Units: the Krylov vectors are velocities [m/s] times masses [kg] (the residual of m (I - theta dt V) u = m b);
 A [kg], A_c^-1 [1/kg]. The coarse vectors are vec3 (one per velocity component, as the fine ones).
@@ -47,9 +55,9 @@ def coarse_assemble(agg: wp.array(dtype=wp.int32), cols: wp.array(dtype=wp.int32
                     mirror_of: wp.array(dtype=wp.int32), bcols: wp.array(dtype=wp.int32),
                     bvals: wp.array(dtype=float), bcount: wp.array(dtype=wp.int32), k_b: int, ss_b: int,
                     n_fluid: int, wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float),
-                    kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), nc_max: int,
-                    ac: wp.array(dtype=wp.float64)):
-    """ac[ci * nc_max + cj] += sum over rows i of aggregate ci and their entries of column j in aggregate cj of
+                    kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                    ac: wp.array2d(dtype=wp.float64)):
+    """ac[ci, cj] += sum over rows i of aggregate ci and their entries of column j in aggregate cj of
     A_ij, A the operator apply_assembled applies (sph/viscous_implicit.py):
     A_ii = m_i (1 + wall_diag_i + sum_e vals_e), A_ij = -m_i vals_e (fluid neighbour j), and through the
     implicit wall mirror A_if += m_i wvals_ib bvals_bf (wall particle b, fluid f of its mirror row).
@@ -69,8 +77,8 @@ def coarse_assemble(agg: wp.array(dtype=wp.int32), cols: wp.array(dtype=wp.int32
         diag += v
         cj = agg[cols[k]]
         if cj >= 0:
-            wp.atomic_add(ac, ci * nc_max + cj, -mi * v)
-    wp.atomic_add(ac, ci * nc_max + ci, mi * diag)
+            wp.atomic_add(ac, ci, cj, -mi * v)
+    wp.atomic_add(ac, ci, ci, mi * diag)
     if k_wall > 0:
         wb = i * ell_row_stride(k_wall, ss)
         for n in range(wcount[i]):
@@ -83,30 +91,44 @@ def coarse_assemble(agg: wp.array(dtype=wp.int32), cols: wp.array(dtype=wp.int32
                     f = bcols[tb + e * ss_b]
                     cj = agg[f]
                     if cj >= 0 and kind[f] == FLUID:
-                        wp.atomic_add(ac, ci * nc_max + cj, c * wp.float64(bvals[tb + e * ss_b]))
+                        wp.atomic_add(ac, ci, cj, c * wp.float64(bvals[tb + e * ss_b]))
+
+
+@wp.kernel
+def coarse_diag(agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                dinv: wp.array(dtype=float), dc: wp.array2d(dtype=float)):
+    """dc = P^T D 1 [kg], the sums of the Jacobi diagonal D = 1 / dinv over the aggregates, for the solve whose
+    rows were just assembled (dc zero on entry). One launch over the fluid rows, not split (float atomics)."""
+    i = wp.tid()
+    ci = agg[i]
+    if ci >= 0 and is_unknown(i, kind, active):
+        if dinv[i] > 0.0:
+            wp.atomic_add(dc, ci, 0, 1.0 / dinv[i])
 
 
 @wp.kernel
 def coarse_restrict(agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
-                    v: wp.array(dtype=wp.vec3), yc: wp.array(dtype=wp.vec3), rc: wp.array(dtype=wp.vec3)):
+                    v: wp.array(dtype=wp.vec3), yc: wp.array2d(dtype=wp.vec3), rc: wp.array2d(dtype=wp.vec3)):
     """rc = P^T v over the unknown rows (rc zero on entry: coarse_prolong leaves it so); yc zeroed for
     coarse_product (its last reader, coarse_prolong, has run). One launch over the fluid rows, not split over
     CPU threads (the adds of different rows meet in one aggregate)."""
     i = wp.tid()
     if i < yc.shape[0]:
-        yc[i] = wp.vec3(0.0, 0.0, 0.0)
+        yc[i, 0] = wp.vec3(0.0, 0.0, 0.0)
     ci = agg[i]
     if ci >= 0 and is_unknown(i, kind, active):
-        wp.atomic_add(rc, ci, v[i])
+        wp.atomic_add(rc, ci, 0, v[i])
 
 
 @wp.kernel
-def coarse_product(ainv: wp.array(dtype=float), nc: wp.array(dtype=wp.int32), nc_max: int, chunk: int,
-                   rc: wp.array(dtype=wp.vec3), yc: wp.array(dtype=wp.vec3), rows: Rows):
-    """yc += A_c^-1 rc: thread t takes coarse row ci = t % nc_max over the columns [c chunk, (c + 1) chunk),
-    c = t / nc_max; ainv column-major, leading dimension nc_max (the threads of a warp, consecutive rows, read
-    consecutive entries). Rows and columns from nc[0] on are zero padding and are skipped. A row launch
-    (sph/rows.py) over nc_max x (nc_max / chunk) threads (CPU: chunk = nc_max, one thread a row)."""
+def coarse_product(ainv: wp.array2d(dtype=float), dc: wp.array2d(dtype=float), nc: wp.array(dtype=wp.int32),
+                   nc_max: int, chunk: int, rc: wp.array2d(dtype=wp.vec3), yc: wp.array2d(dtype=wp.vec3),
+                   rows: Rows):
+    """yc += (A_c^-1 - D_c^-1) rc: thread t takes coarse row ci = t % nc_max over the columns [c chunk,
+    (c + 1) chunk), c = t / nc_max (the thread of the first chunk also takes - rc / dc); ainv[cj, ci] holds
+    entry (ci, cj) of A_c^-1 (column-major: the threads of a warp, consecutive rows, read consecutive
+    entries). Rows and columns from nc[0] on are zero padding and are skipped. A row launch (sph/rows.py)
+    over nc_max x (nc_max / chunk) threads (CPU: chunk = nc_max, one thread a row)."""
     t = row_of(rows, wp.tid())
     if t < 0:
         return
@@ -121,14 +143,16 @@ def coarse_product(ainv: wp.array(dtype=float), nc: wp.array(dtype=wp.int32), nc
         return
     s = wp.vec3(0.0, 0.0, 0.0)
     for cj in range(j0, j1):
-        s += ainv[cj * nc_max + ci] * rc[cj]
-    wp.atomic_add(yc, ci, s)
+        s += ainv[cj, ci] * rc[cj, 0]
+    if c == 0 and dc[ci, 0] > 0.0:
+        s -= rc[ci, 0] / dc[ci, 0]
+    wp.atomic_add(yc, ci, 0, s)
 
 
 @wp.kernel
 def coarse_prolong(agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
-                   yc: wp.array(dtype=wp.vec3), with_rz: int, rc: wp.array(dtype=wp.vec3), z: wp.array(dtype=wp.vec3),
-                   acc: wp.array2d(dtype=wp.vec3d), rows: Rows):
+                   yc: wp.array2d(dtype=wp.vec3), with_rz: int, rc: wp.array2d(dtype=wp.vec3),
+                   z: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), rows: Rows):
     """z += P yc on the unknown rows (z holds D^-1 v on entry: the Jacobi part; a row that stopped being an
     unknown since the refresh keeps its zero); rc zeroed for the next restriction (no kernel reads it after
     coarse_product). with_rz != 0 (CG): adds (P^T v) . ((A_c^-1 - D_c^-1) P^T v), the coarse part of
@@ -139,8 +163,8 @@ def coarse_prolong(agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32)
         return
     if i < rc.shape[0]:
         if with_rz != 0:
-            wp.atomic_add(acc, Q_RZ, i % 64, cw(rc[i], yc[i]))
-        rc[i] = wp.vec3(0.0, 0.0, 0.0)
+            wp.atomic_add(acc, Q_RZ, i % 64, cw(rc[i, 0], yc[i, 0]))
+        rc[i, 0] = wp.vec3(0.0, 0.0, 0.0)
     ci = agg[i]
     if ci >= 0 and is_unknown(i, kind, active):
-        z[i] = z[i] + yc[ci]
+        z[i] = z[i] + yc[ci, 0]
