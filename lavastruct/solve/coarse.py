@@ -2,11 +2,11 @@
 
 Jacobi alone leaves the smooth error of (I - theta dt V) u = b to the Krylov loop: the smallest eigenvalue
 of D^-1 A is about 1 / (1 + theta dt sum_j c_ij), so the iterations grow like the square root of dt nu / h^2
-(BiCGSTAB, crucible at the cap: 18 per solve at dp 0.016, 43 at dp 0.008). A coarse space of aggregates
+(BiCGSTAB, one corrector system of the crucible at the cap: 18 at dp 0.016, 43 at dp 0.008). A coarse space of aggregates
 removes that part: M^-1 = D^-1 + P (A_c^-1 - D_c^-1) P^T, A_c = P^T A P, D_c = P^T D P (kernels, derivation
 and references: sph/two_level.py).
-Measured on the crucible at the cap, dp 0.008: 11 iterations instead of 43 for the same corrector system
-(benchmarks/RESULTS.md, session 2026-12-18 night).
+Measured on the crucible at the cap, dp 0.008, CPU: 21.6 BiCGSTAB iterations a step instead of 63.7 with 1,443
+aggregates, 31.9 with 239 (benchmarks/RESULTS.md, session 2026-12-18 night).
 
 How it is kept out of the step (no host work inside a step, CUDA-graph safe):
 
@@ -45,11 +45,12 @@ from ..sph.kernels import FLUID
 
 log = logging.getLogger("lavastruct")
 
-#: coarse_max = 0 (auto). The crucible at the cap, dp 0.008 (20,832 fluid rows), BiCGSTAB iterations a solve
-#: and CPU ms a step (2 cores; benchmarks/RESULTS.md): Jacobi 31.4 / 1159; two-level with 1,443 aggregates
-#: (2h cells) 10.4 / 1200, 499: 15.4 / 846, 239: 16.8 / 748. On the CPU the dense coarse product (n_c^2 a
-#: component) costs as much as the iterations it saves at n_c ~ 1,400; on a GPU it is one bandwidth-bound
-#: launch (16 MB at 2048) and the launches an iteration count, so the fewest iterations win.
+#: coarse_max = 0 (auto). The crucible at the cap, dp 0.008 (20,832 fluid rows), BiCGSTAB iterations a step and
+#: CPU ms a step (2 cores; benchmarks/RESULTS.md, session 2026-12-18 night): Jacobi 63.7 / 798; two-level with
+#: 1,443 aggregates (2h cells) 21.6 / 782, with 239: 31.9 / 560. On the CPU the dense coarse product (n_c^2 a
+#: component) costs about what the iterations it saves cost at n_c ~ 1,400; on a GPU it is one bandwidth-bound
+#: launch (16 MB at 2048) and the launches an iteration count, so the fewest iterations should win there
+#: (benchmarks/gpu_session.sh precond measures 2048 against 512).
 AUTO_MAX = {"cuda": 2048, "cpu": 256}
 
 
