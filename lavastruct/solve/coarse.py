@@ -2,9 +2,9 @@
 
 Jacobi alone leaves the smooth error of (I - theta dt V) u = b to the Krylov loop: the smallest eigenvalue
 of D^-1 A is about 1 / (1 + theta dt sum_j c_ij), so the iterations grow like the square root of dt nu / h^2
-(BiCGSTAB, one corrector system of the crucible at the cap: 18 at dp 0.016, 43 at dp 0.008). A coarse space of aggregates
-removes that part: M^-1 = D^-1 + P (A_c^-1 - D_c^-1) P^T, A_c = P^T A P, D_c = P^T D P (kernels, derivation
-and references: sph/two_level.py).
+(BiCGSTAB, one corrector system of the crucible at the cap: 18 at dp 0.016, 43 at dp 0.008). A coarse space
+of aggregates removes that part: M^-1 = D^-1 + P (A_c^-1 - D_c^-1) P^T, A_c = P^T A P, D_c = P^T D P
+(kernels, derivation and references: sph/two_level.py).
 Measured on the crucible at the cap, dp 0.008, CPU: 21.6 BiCGSTAB iterations a step instead of 63.7 with 1,443
 aggregates, 31.9 with 239 (benchmarks/RESULTS.md, session 2026-12-18 night).
 
