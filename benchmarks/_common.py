@@ -278,7 +278,8 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
                    preconditioner=getattr(scene.solver.linear, "preconditioner", "jacobi"))
     coarse = getattr(getattr(sim, "stepper", None), "coarse", None)
     if coarse is not None:  # the two-level preconditioner (solve/coarse.py)
-        out.update(coarse_size=coarse.n_coarse, coarse_refreshes=coarse.refreshes, coarse_cell_m=coarse.h_coarse)
+        out.update(coarse_size=coarse.n_coarse, coarse_refreshes=coarse.refreshes, coarse_cell_m=coarse.h_coarse,
+                   coarse_every=coarse.every, coarse_refresh_s_mean=coarse.refresh_seconds / max(coarse.refreshes, 1))
     out.update(gpu_memory(device))
     return out
 

@@ -36,6 +36,7 @@ coarse_max = 2048 (256, the CPU's: 1 MB).
 from __future__ import annotations
 
 import logging
+import time
 
 import numpy as np
 import warp as wp
@@ -88,6 +89,8 @@ class TwoLevel:
         #: host counters: step of the last refresh (-1: never), refreshes, coarse size, cell [m]
         self.refreshed_at = -1
         self.refreshes = 0
+        #: host wall time [s] of the refreshes so far (device work included: the host reads wait for it)
+        self.refresh_seconds = 0.0
         self.n_coarse = 0
         self.h_coarse = self.cell
         #: theta of the latest assembly of the ELL rows (set by ViscousSolver.solve; None: no solve yet)
@@ -126,6 +129,13 @@ class TwoLevel:
         """New aggregates from the positions of ``state`` and A_c^-1 from the latest assembled rows (host). On a
         failure (no unknowns, too many cells, a singular or non-finite coarse operator) the preconditioner stays
         as it was, aggregates and inverses together."""
+        t0 = time.perf_counter()
+        try:
+            self._refresh(state, steps)
+        finally:
+            self.refresh_seconds += time.perf_counter() - t0
+
+    def _refresh(self, state, steps: int):
         m, lin = self.model, self.linear
         n = m.n_fluid
         x = state.x.numpy()[:n]
