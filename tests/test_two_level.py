@@ -176,7 +176,7 @@ def test_two_level_reaches_the_jacobi_answer_in_fewer_iterations(walls):
                           x=sim.in_build_order(sim.state.x.numpy()), method=lin.method,
                           refreshes=0 if lin.coarse is None else lin.coarse.refreshes)
     assert runs["jacobi"]["method"] == ("bicgstab" if walls == "implicit" else "cg")
-    assert runs["two_level"]["refreshes"] == 1  # after the first chunk; the next is due 100 steps later
+    assert runs["two_level"]["refreshes"] == 1  # after the first chunk; the next is due coarse_every steps later
     nf = load_scene(CRUCIBLE, overrides=CAP).solver.dp
     vj, vt = runs["jacobi"]["v"], runs["two_level"]["v"]
     vmax = np.abs(vj).max()

@@ -79,7 +79,7 @@ class LinearSolverConfig:
                                    "twice); 0 = auto: 2048 on CUDA, 256 on the CPU (where the dense product runs "
                                    "on a few cores: fewer aggregates cost a few iterations and save more time)",
                             ge=0)
-    coarse_every: int = param(100, doc="two_level: steps between refreshes of the aggregates and the coarse "
+    coarse_every: int = param(500, doc="two_level: steps between refreshes of the aggregates and the coarse "
                                        "inverse (host work at the end of a chunk)", gt=0)
     implicit_walls: bool = param(True, doc="solve the no-slip wall velocity (solver.noslip) with the unknowns "
                                            "(non-symmetric: BiCGSTAB; assembled operator only) instead of lagging "

@@ -20,7 +20,10 @@ How it is kept out of the step (no host work inside a step, CUDA-graph safe):
   refresh: the preconditioner is fixed within every solve (so BiCGSTAB is unchanged) and a little staler each
   step, which costs iterations, never accuracy (every solve still meets its tolerance). D_c is summed at
   every solve from that solve's own D, so M^-1 stays symmetric positive definite with a stale A_c^-1
-  (sph/two_level.py), and CG stays valid.
+  (sph/two_level.py), and CG stays valid. How stale is too stale: on the crucible at the cap (dp 0.016, 400
+  steps) and on the viscous dam break (dp 0.02, 2,000 steps, the collapse) a refresh every 10, every 100
+  steps or once gave the same iterations to 0.01 a solve; the refresh itself costs two dense inversions of
+  n_c^2 on the host (1.07 s for n_c = 1,443 on a 2-core CPU), hence the default of 500 steps.
 - The coarse operator of the predictor (theta = 1/2) follows from the corrector's: every term of A but the
   mass is proportional to theta dt, so A_c(theta) = M_c + theta (A_c(1) - M_c), M_c = P^T M P.
 - A refresh runs only after a semi-implicit chunk (with solver.scheme = "auto" an explicit chunk leaves rows
