@@ -197,7 +197,7 @@ def morton_keys(cells: np.ndarray) -> np.ndarray:
 MORTON_BITS = 21
 
 
-def _cells(x: np.ndarray, cell: float) -> np.ndarray:
+def cell_indices(x: np.ndarray, cell: float) -> np.ndarray:
     """int64 (M, 3) cells floor(x / cell) of positions ``x`` [m], as the device computes them (float32 positions
     times the float32 inverse of the width: solve/reorder.py morton_cell_keys)."""
     return np.floor(np.asarray(x, np.float32) * np.float32(1.0 / cell)).astype(np.int64)
@@ -208,7 +208,7 @@ def cell_origin(x: np.ndarray, cell: float) -> np.ndarray:
     position."""
     if len(x) == 0:
         return np.zeros(3, np.int64)
-    return _cells(x, cell).min(axis=0)
+    return cell_indices(x, cell).min(axis=0)
 
 
 def cell_keys_host(x: np.ndarray, cell: float, origin) -> np.ndarray:
@@ -216,7 +216,7 @@ def cell_keys_host(x: np.ndarray, cell: float, origin) -> np.ndarray:
     [0, 2^21), computed as solve/reorder.py morton_cell_keys does on the device (float32 positions times the
     float32 inverse of the width), so that the build's order and a re-sort during the run use one key and a
     sort of the built order moves nothing."""
-    c = _cells(x, cell) - np.asarray(origin, np.int64)
+    c = cell_indices(x, cell) - np.asarray(origin, np.int64)
     return morton_keys(np.clip(c, 0, (1 << MORTON_BITS) - 1))
 
 

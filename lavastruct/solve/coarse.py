@@ -44,6 +44,7 @@ import time
 import numpy as np
 import warp as wp
 
+from ..build.particles import cell_indices
 from ..sph import two_level as K2
 from ..sph.kernels import FLUID
 
@@ -147,9 +148,9 @@ class TwoLevel:
         if idx.size == 0 or not np.isfinite(x[idx]).all():
             return
         cell = self.cell
+        x0 = x[idx] - x[idx].min(axis=0)  # cells counted from the fluid's corner (build/particles.py cell_indices)
         for _ in range(64):
-            keys = np.floor((x[idx] - x[idx].min(axis=0)) / cell).astype(np.int64)
-            uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+            uniq, inv = np.unique(cell_indices(x0, cell), axis=0, return_inverse=True)
             if uniq.shape[0] <= self.nc_max:
                 break
             cell *= 1.05 * (uniq.shape[0] / self.nc_max) ** (1.0 / 3.0)
@@ -177,27 +178,32 @@ class TwoLevel:
         if lin.method == "cg":  # A is symmetric there; its coarse operator to rounding: keep M^-1 symmetric
             ac = 0.5 * (ac + ac.T)
         mc = np.diag(np.bincount(agg[idx], weights=m.mass.numpy()[idx].astype(np.float64), minlength=nc))
-        out = {}
+        inverses = []
         try:
             for th in (0.5, 1.0):
                 ainv = np.linalg.inv(mc + (th / self.theta) * (ac - mc))
                 if not np.isfinite(ainv).all():
                     raise np.linalg.LinAlgError("non-finite inverse")
-                full = np.zeros((self.nc_max, self.nc_max), np.float32)
-                full[:nc, :nc] = ainv.T  # transposed: entry (I, J) at [J, I]
-                out[th] = full
+                inverses.append(ainv.T)  # stored transposed: entry (I, J) at [J, I]
         except np.linalg.LinAlgError as e:  # a preconditioner, not the answer: keep the previous one
             log.warning("two-level preconditioner: the coarse operator (%d aggregates) is singular (%s); kept "
                         "the previous one", nc, e)
             return
-        self.agg.assign(agg)
-        for th, full in out.items():
-            self.ainv[th].assign(full)
-        self.nc.assign(np.array([nc], np.int32))
+        wp.copy(self.agg, agg_dev)
+        self._set_inverses(nc, inverses)
         self.refreshed_at = int(steps)
         self.refreshes += 1
         self.n_coarse = nc
         self.h_coarse = cell
+
+    def _set_inverses(self, nc: int, inverses):
+        """Upload the transposed inverses (theta = 1/2, then 1; (nc, nc) each) into the padded device arrays and
+        the coarse size."""
+        for th, a in zip((0.5, 1.0), inverses):
+            full = np.zeros((self.nc_max, self.nc_max), np.float32)
+            full[:nc, :nc] = a
+            self.ainv[th].assign(full)
+        self.nc.assign(np.array([nc], np.int32))
 
     # -- checkpoints -------------------------------------------------------------------------------
     def checkpoint_arrays(self) -> dict:
@@ -243,8 +249,4 @@ class TwoLevel:
         self.n_coarse = nc
         if nc:
             self.agg.assign(agg.astype(np.int32))
-            for th, a in zip((0.5, 1.0), inv):
-                full = np.zeros((self.nc_max, self.nc_max), np.float32)
-                full[:nc, :nc] = a
-                self.ainv[th].assign(full)
-            self.nc.assign(np.array([nc], np.int32))
+            self._set_inverses(nc, inv)
