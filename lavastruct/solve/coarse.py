@@ -113,9 +113,15 @@ class TwoLevel:
         """z += P (A_c^-1 - D_c^-1)(theta) P^T v (z holds D^-1 v: sph/two_level.py); ``rz`` (CG): the
         reduction slots that get the coarse part of v . M^-1 v."""
         m, lin = self.model, self.linear
-        th = 0.5 if theta < 0.75 else 1.0
         wp.launch(K2.coarse_restrict, dim=lin.n_rows, device=m.device,
                   inputs=[self.agg, m.kind, lin.active, v, self.yc], outputs=[self.rc])
+        self.finish(z, theta, rz)
+
+    def finish(self, z, theta: float, rz=None):
+        """apply's work after the restriction (rc = P^T v, yc = 0: coarse_restrict or the fused BiCGSTAB's
+        bicg_p_restrict / bicg_s_restrict): the coarse product and z += P yc."""
+        m, lin = self.model, self.linear
+        th = 0.5 if theta < 0.75 else 1.0
         # split over CPU threads by coarse row (each row its own sum, one thread: the atomic add is a store)
         lin.rows.launch(K2.coarse_product, self.nc_max * self.parts,
                         inputs=[self.ainv[th], self.dc, self.nc, self.nc_max, self.chunk, self.rc], outputs=[self.yc])

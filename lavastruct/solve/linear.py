@@ -14,6 +14,7 @@ import numpy as np
 import warp as wp
 
 from ..effects import implicit_walls
+from ..sph import two_level as K2
 from ..sph import viscous_implicit as K
 from .threads import Private, RowLauncher, host_count
 
@@ -255,16 +256,25 @@ class ViscousSolver:
         cz = self.coarse
 
         def body_fused():
-            self.rows.launch(K.bicg_p, self.n_rows, inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
-                             outputs=[self.p, self.phat], vector=True)
-            if cz is not None:
-                cz.apply(self.p, self.phat, theta)
+            if cz is None:
+                self.rows.launch(K.bicg_p, self.n_rows,
+                                 inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
+                                 outputs=[self.p, self.phat], vector=True)
+            else:  # the restriction in the vector kernel: 10 launches an iteration instead of 12
+                wp.launch(K2.bicg_p_restrict, dim=self.n_rows, device=dev,
+                          inputs=[self.sc, self.r, self.vv, self.dinv, m.kind, self.active, cz.agg],
+                          outputs=[self.p, self.phat, cz.yc, cz.rc])
+                cz.finish(self.phat, theta)
             self._apply(nb, x, rho, mu, dt, theta, self.phat, self.rhat, self.vv)
-            wp.launch(K.bicg_s_fused, dim=self.n_rows, device=dev,
-                      inputs=[self.acc, self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
-                      outputs=[self.s_, self.shat])
-            if cz is not None:
-                cz.apply(self.s_, self.shat, theta)
+            if cz is None:
+                wp.launch(K.bicg_s_fused, dim=self.n_rows, device=dev,
+                          inputs=[self.acc, self.sc, self.r, self.vv, self.dinv, m.kind, self.active],
+                          outputs=[self.s_, self.shat])
+            else:
+                wp.launch(K2.bicg_s_restrict, dim=self.n_rows, device=dev,
+                          inputs=[self.acc, self.sc, self.r, self.vv, self.dinv, m.kind, self.active, cz.agg],
+                          outputs=[self.s_, self.shat, cz.yc, cz.rc])
+                cz.finish(self.shat, theta)
             self._apply(nb, x, rho, mu, dt, theta, self.shat, self.s_, self.t_, self.acc_t)
             wp.launch(K.bicg_xr_fused, dim=self.n_rows, device=dev,
                       inputs=[self.acc_t, self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind,

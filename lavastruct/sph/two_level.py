@@ -36,7 +36,8 @@ import warp as wp
 
 from .kernels import FLUID
 from .rows import Rows, row_of
-from .viscous_implicit import Q_RZ, cw, ell_row_stride, is_unknown
+from .viscous_implicit import (Q_PAP, Q_RZ, bicg_beta, bicg_s_row, cw, ell_row_stride, is_unknown, ratio3,
+                               slot_read, v3)
 
 
 @wp.kernel
@@ -113,11 +114,52 @@ def coarse_restrict(agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32
     coarse_product (its last reader, coarse_prolong, has run). One launch over the fluid rows, not split over
     CPU threads (the adds of different rows meet in one aggregate)."""
     i = wp.tid()
+    restrict_row(i, v[i], agg, kind, active, yc, rc)
+
+
+@wp.func
+def restrict_row(i: int, vi: wp.vec3, agg: wp.array(dtype=wp.int32), kind: wp.array(dtype=wp.int32),
+                 active: wp.array(dtype=wp.int32), yc: wp.array2d(dtype=wp.vec3), rc: wp.array2d(dtype=wp.vec3)):
+    """coarse_restrict's work for row i whose vector entry is vi."""
     if i < yc.shape[0]:
         yc[i, 0] = wp.vec3(0.0, 0.0, 0.0)
     ci = agg[i]
     if ci >= 0 and is_unknown(i, kind, active):
-        wp.atomic_add(rc, ci, 0, v[i])
+        wp.atomic_add(rc, ci, 0, vi)
+
+
+@wp.kernel
+def bicg_p_restrict(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
+                    dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+                    agg: wp.array(dtype=wp.int32), p: wp.array(dtype=wp.vec3), phat: wp.array(dtype=wp.vec3),
+                    yc: wp.array2d(dtype=wp.vec3), rc: wp.array2d(dtype=wp.vec3)):
+    """The fused BiCGSTAB's (CUDA) bicg_p and coarse_restrict of p in one launch: p = r + beta (p - omega v),
+    phat = D^-1 p, rc = P^T p (sph/viscous_implicit.py bicg_p; yc zeroed). One launch over the fluid rows, not
+    split over CPU threads (atomic adds)."""
+    i = wp.tid()
+    if not is_unknown(i, kind, active):
+        phat[i] = wp.vec3(0.0, 0.0, 0.0)
+        restrict_row(i, wp.vec3(0.0, 0.0, 0.0), agg, kind, active, yc, rc)
+        return
+    pi = r[i] + wp.cw_mul(v3(bicg_beta(sc)), p[i] - wp.cw_mul(v3(sc[3]), vv[i]))
+    p[i] = pi
+    phat[i] = dinv[i] * pi
+    restrict_row(i, pi, agg, kind, active, yc, rc)
+
+
+@wp.kernel
+def bicg_s_restrict(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3),
+                    vv: wp.array(dtype=wp.vec3), dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                    active: wp.array(dtype=wp.int32), agg: wp.array(dtype=wp.int32), s_: wp.array(dtype=wp.vec3),
+                    shat: wp.array(dtype=wp.vec3), yc: wp.array2d(dtype=wp.vec3), rc: wp.array2d(dtype=wp.vec3)):
+    """bicg_s_fused (alpha from acc's slots, kept in sc[2] by thread 0; s = r - alpha v, shat = D^-1 s) and
+    coarse_restrict of s in one launch (CUDA's fused BiCGSTAB)."""
+    i = wp.tid()
+    al = ratio3(sc[0], slot_read(acc, Q_PAP))
+    if i == 0:
+        sc[2] = al
+    bicg_s_row(i, v3(al), r, vv, dinv, kind, active, s_, shat)
+    restrict_row(i, s_[i], agg, kind, active, yc, rc)
 
 
 @wp.kernel
