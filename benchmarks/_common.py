@@ -279,7 +279,11 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
     coarse = getattr(getattr(sim, "stepper", None), "coarse", None)
     if coarse is not None:  # the two-level preconditioner (solve/coarse.py)
         out.update(coarse_size=coarse.n_coarse, coarse_refreshes=coarse.refreshes, coarse_cell_m=coarse.h_coarse,
-                   coarse_every=coarse.every, coarse_refresh_s_mean=coarse.refresh_seconds / max(coarse.refreshes, 1))
+                   coarse_every=coarse.every, coarse_lag=coarse.lag,
+                   # host time a refresh stopped the run (assembly, transfers, a wait for the inversion), and the
+                   # inversions' own (in a worker thread while the device steps on where coarse_lag > 0)
+                   coarse_refresh_s_mean=coarse.refresh_seconds / max(coarse.refreshes, 1),
+                   coarse_invert_s_mean=coarse.invert_seconds / max(coarse.refreshes, 1))
     out.update(gpu_memory(device))
     return out
 

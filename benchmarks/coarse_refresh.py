@@ -56,6 +56,7 @@ def main(argv=None):
         row = dict(coarse_every=every if every < ONCE else "once", refreshes=cz.refreshes, coarse_size=cz.n_coarse,
                    iterations_per_solve_by_quarter=[float(c.mean()) for c in q],
                    refresh_s_mean=cz.refresh_seconds / max(cz.refreshes, 1),
+                   invert_s_mean=cz.invert_seconds / max(cz.refreshes, 1), coarse_lag=cz.lag,
                    not_converged=int(lin.stats.numpy()[3]))
         out["rows"].append(row)
         print(f"coarse_every {row['coarse_every']}: iterations a solve by quarter "

@@ -151,9 +151,8 @@ class Stepper:
             self.step(key)
         self.steps_by_scheme[self.scheme] += n
         coarse = self.coarse
-        # after a semi-implicit chunk only: its last solve's rows are numbered as the fluid is now
-        if n > 0 and coarse is not None and self.scheme == "semi_implicit" and coarse.due(self.total_steps()):
-            coarse.refresh(self.state, self.total_steps())
+        if n > 0 and coarse is not None:  # begins only after a semi-implicit chunk (see at_chunk_end)
+            coarse.at_chunk_end(self.state, self.total_steps(), self.scheme == "semi_implicit")
 
     @property
     def coarse(self):

@@ -187,25 +187,110 @@ def test_two_level_reaches_the_jacobi_answer_in_fewer_iterations(walls):
         (runs["jacobi"]["its"], runs["two_level"]["its"])
 
 
+@pytest.mark.parametrize("layout", ["cpu", "cuda"])
+def test_rows_that_stop_being_unknowns_between_refreshes_are_left_alone(layout):
+    """Fluid rows that leave the domain are deactivated (sph/fluid.py) and keep the aggregate of the last refresh
+    until the next one. With every row of five aggregates and every seventh row elsewhere switched off after a
+    refresh, a corrector solve with the two-level preconditioner leaves those rows' velocities exactly as they
+    were (the coarse restriction, D_c and the prolongation skip them; an empty aggregate only adds zeros), meets
+    the tolerance, and reaches the answer of the Jacobi solve of the same system to within what the tolerance
+    leaves (1e-5 of the largest speed, as test_two_level_reaches_the_jacobi_answer_in_fewer_iterations) in no
+    more iterations. In CUDA's layout (forced on the CPU) the restriction runs inside the fused BiCGSTAB's
+    vector kernels (sph/two_level.py bicg_p_restrict, bicg_s_restrict)."""
+    sim = _sim(CRUCIBLE, CAP + TWO)
+    if layout == "cuda":
+        _force_cuda_layout(sim)
+    _advance(sim, 10)
+    lin = _linear(sim)
+    cz = lin.coarse
+    assert cz.refreshes == 1
+    agg = cz.agg.numpy()
+    rows = np.arange(agg.size)
+    off = np.isin(agg, np.arange(5)) | ((rows % 7 == 0) & (agg >= 0))
+    assert off.sum() > 100 and (agg[~off] >= 0).sum() > 500
+    st, w = sim.state, sim.work
+    act = st.active.numpy().copy()
+    act[off] = 0
+    active = wp.array(act, dtype=wp.int32, device=DEVICE)
+    sol = sim.solvers["semi_implicit"]
+    guess = st.v.numpy().copy()
+    guess[off] = 7.0  # a value no solve would write
+    out = {}
+    for name in ("two_level", "jacobi"):
+        lin.coarse = cz if name == "two_level" else None
+        u = wp.array(guess, dtype=wp.vec3, device=DEVICE)
+        lin.read_history()
+        lin.solve(sol.nb, w.xh, w.rhoh, w.mu, w.vh, active, w.dt, 1.0, st.v, u)
+        hist = lin.read_history()
+        out[name] = (u.numpy(), int(hist[-1, 0]))
+    lin.coarse = cz
+    assert lin.stats.numpy()[3] == 0, "a solve did not converge"
+    (ut, it_t), (uj, it_j) = out["two_level"], out["jacobi"]
+    assert np.all(ut[off] == 7.0) and np.all(uj[off] == 7.0)
+    fluid = (agg >= 0) & ~off
+    vmax = np.abs(uj[fluid]).max()
+    assert vmax > 0
+    assert np.abs(ut[fluid] - uj[fluid]).max() < 1e-5 * vmax
+    assert it_t <= it_j, (it_t, it_j)
+
+
+def test_a_lagged_refresh_installs_the_inverse_of_its_own_assembly_steps_later():
+    """solver.linear.coarse_lag (CUDA's auto: 100 steps; the host inverts in a worker thread meanwhile): a refresh
+    begun at the end of the first chunk (step 10) with a lag of 20 steps leaves the preconditioner Jacobi's (no
+    aggregates live) until the chunk end of step 30, which installs what a refresh without lag installs at step 10,
+    bit for bit: the same aggregates (compared in build order, the fluid re-sorted every 10 steps between
+    assembly and install, which permutes agg_next with the rows) and the same inverses (one float64 inversion of
+    the same matrix); steps 11-30 take Jacobi's iterations exactly (the same run, the same preconditioner)."""
+    resort = ["solver.resort_every=10"]
+    now = _sim(CRUCIBLE, CAP + TWO + resort + ["solver.linear.coarse_lag=0"])
+    _advance(now, 10)
+    lagged = _sim(CRUCIBLE, CAP + TWO + resort + ["solver.linear.coarse_lag=20"])
+    jac = _sim(CRUCIBLE, CAP + JACOBI + resort)
+    _advance(lagged, 10)
+    _advance(jac, 10)
+    cz = _linear(lagged).coarse
+    assert cz.lag == 20 and cz.refreshes == 0 and cz._pending is not None and cz.refreshed_at == 10
+    its = {}
+    for name, sim in (("lagged", lagged), ("jacobi", jac)):
+        _linear(sim).read_history()
+        _advance(sim, 10)
+        its[name] = _linear(sim).read_history()[:, 0]
+    assert cz.refreshes == 0 and cz.n_coarse == 0
+    assert np.array_equal(its["lagged"], its["jacobi"]), its
+    _advance(lagged, 10)
+    assert cz.refreshes == 1 and cz._pending is None and lagged.stepper.reorder.sorts >= 2
+    ref = _linear(now).coarse
+    assert cz.n_coarse == ref.n_coarse > 20
+    assert np.array_equal(lagged.in_build_order(cz.agg.numpy()), now.in_build_order(ref.agg.numpy()))
+    for th in (0.5, 1.0):
+        assert np.array_equal(cz.ainv[th].numpy(), ref.ainv[th].numpy())
+    assert cz.invert_seconds > 0
+
+
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "lavastruct", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT, env={**__import__("os").environ, "LAVASTRUCT_CPU_THREADS": "1"})
 
 
-def test_resume_with_the_two_level_preconditioner_is_bit_identical(tmp_path):
+@pytest.mark.parametrize("lag", [0, 35])
+def test_resume_with_the_two_level_preconditioner_is_bit_identical(tmp_path, lag):
     """A viscous dam break with refreshes every 20 steps and re-sorts of the fluid every 10 (which permute the
     aggregates with the rows), stopped and resumed from a checkpoint taken between two refreshes (which holds
     the aggregates, both coarse inverses and the step of the last refresh), writes the uninterrupted run's
-    result.h5 bit for bit (CPU: fixed kernel order)."""
+    result.h5 bit for bit (CPU: fixed kernel order). With a lag of 35 steps (> coarse_every: a refresh is
+    always in flight after the first chunk) the checkpoint also holds the refresh in flight, installed by the
+    resumed run at the chunk end the uninterrupted run installs it."""
     ov = ["--set", "output.interval=0.01", "--set", "output.checkpoint_every_steps=30", "--set", "solver.dp=0.04",
           "--set", 'solver.linear.preconditioner="two_level"', "--set", "solver.linear.coarse_every=20",
-          "--set", "solver.sync_interval=10", "--set", "solver.resort_every=10"]
+          "--set", "solver.sync_interval=10", "--set", "solver.resort_every=10",
+          "--set", f"solver.linear.coarse_lag={lag}"]
     for name, t_end in (("ref", 0.06), ("cut", 0.03)):
         r = _cli("run", DAM, "--out", tmp_path / name, "--no-progress", *ov, "--set", f"solver.t_end={t_end}")
         assert r.returncode == 0, r.stderr
     with h5py.File(tmp_path / "cut" / "checkpoint.h5", "r") as f:
         c = f["more/coarse_counters"][()]
         assert c[1] >= 1  # a refresh happened before the checkpoint
+        assert (c[5] >= 0) == (lag > 0)  # one in flight, with the lag
     r = _cli("run", DAM, "--out", tmp_path / "cut", "--no-progress", "--resume", *ov, "--set", "solver.t_end=0.06")
     assert r.returncode == 0, r.stderr
     with h5py.File(tmp_path / "ref" / "result.h5", "r") as a, h5py.File(tmp_path / "cut" / "result.h5", "r") as b:

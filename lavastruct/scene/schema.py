@@ -76,11 +76,17 @@ class LinearSolverConfig:
     coarse_cell: float = param(2.0, doc="two_level: side of an aggregate's cell [h] (grown until at most "
                                         "coarse_max aggregates)", gt=0)
     coarse_max: int = param(0, doc="two_level: most aggregates (the coarse inverse is dense: coarse_max^2 float32 "
-                                   "twice); 0 = auto: 2048 on CUDA, 256 on the CPU (where the dense product runs "
-                                   "on a few cores: fewer aggregates cost a few iterations and save more time)",
+                                   "twice); 0 = auto: 2048 on CUDA; on the CPU one per 80 fluid particles within "
+                                   "[256, 2048] (the dense product runs on a few cores there: its cost is paid "
+                                   "against the fluid rows' work)",
                             ge=0)
     coarse_every: int = param(500, doc="two_level: steps between refreshes of the aggregates and the coarse "
                                        "inverse (host work at the end of a chunk)", gt=0)
+    coarse_lag: int = param(-1, doc="two_level: steps from a refresh's assembly to the first solve that uses its "
+                                    "inverse, which the host computes meanwhile while the device steps on (the "
+                                    "end of the first chunk that many steps later; 0: the same chunk end, the "
+                                    "host waits); -1 = auto: 100 on CUDA, 0 on the CPU (where the host's cores "
+                                    "are the device's)", ge=-1)
     implicit_walls: bool = param(True, doc="solve the no-slip wall velocity (solver.noslip) with the unknowns "
                                            "(non-symmetric: BiCGSTAB; assembled operator only) instead of lagging "
                                            "it one stage (symmetric: CG)")

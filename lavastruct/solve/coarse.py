@@ -14,9 +14,11 @@ How it is kept out of the step (no host work inside a step, CUDA-graph safe):
   there are at most ``coarse_max`` of them); ``agg`` int32 (N,) holds each row's aggregate (-1: not an
   unknown). It is a per-particle array, so a re-sort of the fluid (solve/reorder.py) permutes it with the rows.
 - A_c is assembled on the device from the ELL rows of the latest solve (a corrector, theta = 1, its dt),
-  copied to the host and inverted there (float64) at a refresh: at the end of a chunk, every
-  ``coarse_every`` steps (the first after the first chunk: until then A_c^-1 is zero and the preconditioner
-  is Jacobi). Between refreshes the particles move and the operator changes, and A_c^-1 is that of the
+  copied to the host and inverted there (float64) at a refresh: begun at the end of a chunk, every
+  ``coarse_every`` steps (the first after the first chunk: until its install A_c^-1 is zero and the
+  preconditioner is Jacobi), and installed at the first chunk end ``coarse_lag`` steps later (auto: 100 on
+  CUDA, where a worker thread inverts while the device steps on; 0 on the CPU: at once). The chunk end that
+  installs it follows from step counts alone, so the run does not depend on how long the inversion took. Between refreshes the particles move and the operator changes, and A_c^-1 is that of the
   refresh: the preconditioner is fixed within every solve (so BiCGSTAB is unchanged) and a little staler each
   step, which costs iterations, never accuracy (every solve still meets its tolerance). D_c is summed at
   every solve from that solve's own D, so M^-1 stays symmetric positive definite with a stale A_c^-1
@@ -33,13 +35,15 @@ How it is kept out of the step (no host work inside a step, CUDA-graph safe):
 
 Memory (model.memory_estimate counts it): 2 coarse inverses of coarse_max^2 float32, one float64 assembly
 buffer of the same size, 4 B a particle (agg) and 4 B a boundary particle (mirror_of): 64 MB at
-coarse_max = 2048 (256, the CPU's: 1 MB).
+coarse_max = 2048 (at most that on the CPU too, where auto follows the fluid: 1 MB at 260 aggregates).
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
@@ -52,11 +56,66 @@ log = logging.getLogger("lavastruct")
 
 #: coarse_max = 0 (auto). The crucible at the cap, dp 0.008 (20,832 fluid rows), BiCGSTAB iterations a step and
 #: CPU ms a step (2 cores; benchmarks/RESULTS.md, session 2026-12-18 night): Jacobi 63.7 / 798; two-level with
-#: 1,443 aggregates (2h cells) 21.6 / 782, with 239: 31.9 / 560. On the CPU the dense coarse product (n_c^2 a
-#: component) costs about what the iterations it saves cost at n_c ~ 1,400; on a GPU it is one bandwidth-bound
-#: launch (16 MB at 2048) and the launches an iteration count, so the fewest iterations should win there
-#: (benchmarks/gpu_session.sh precond measures 2048 against 512).
-AUTO_MAX = {"cuda": 2048, "cpu": 256}
+#: 1,443 aggregates (2h cells) 21.6 / 782, with 239: 31.9 / 560. At dp 0.004 (165,642 fluid rows; session
+#: 2026-12-21) 256 / 512 / 1,024 / 2,048 aggregates: 59.3 / 50.6 / 46.3 / 37.9 iterations, 9.63 / 8.30 / 7.53 /
+#: 7.45 s a step. On the CPU the dense coarse product (n_c^2 a component) is paid against the fine rows' work,
+#: so the CPU's size follows the fluid: one aggregate per CPU_ROWS_PER_AGGREGATE unknowns (260 at dp 0.008, 2,048 at
+#: 0.004), within [CPU_MIN, AUTO_MAX["cuda"]]. On a GPU the product is one bandwidth-bound launch (16 MB at 2048)
+#: and launches count, so the fewest iterations should win there (benchmarks/gpu_session.sh precond measures 2048
+#: against 512).
+AUTO_MAX = {"cuda": 2048}
+CPU_ROWS_PER_AGGREGATE = 80
+CPU_MIN = 256
+
+
+def auto_coarse_max(n_fluid: int, cuda: bool) -> int:
+    """The most aggregates of solver.linear.coarse_max = 0 (auto): CUDA's 2048; on the CPU n_fluid / 80 within
+    [256, 2048] (below 256 the product costs next to nothing)."""
+    if cuda:
+        return AUTO_MAX["cuda"]
+    return int(min(max(n_fluid // CPU_ROWS_PER_AGGREGATE, CPU_MIN), AUTO_MAX["cuda"]))
+
+
+#: coarse_lag = -1 (auto): steps from a refresh's assembly to the install of its inverse. On CUDA the host inverts
+#: while the device steps on (two dense inversions of 2,048^2 took 2.4 s on a 2-core CPU, several hundred steps of
+#: a GPU run at a few ms a step); on the CPU the host's cores are the device's, so it waits instead.
+AUTO_LAG = {"cuda": 100, "cpu": 0}
+
+
+def invert_coarse(ac: np.ndarray, mc: np.ndarray, theta_last: float, symmetric: bool):
+    """The transposed inverses of A_c(theta) = M_c + (theta / theta_last)(A_c - M_c) for theta = 1/2 and 1
+    (float64; ``ac`` the coarse operator assembled at theta_last, ``mc`` the coarse mass, diagonal). Returns
+    (inverses or None, why not, host seconds); pure numpy, so it may run in a worker thread."""
+    t0 = time.perf_counter()
+    if symmetric:  # CG: A is symmetric there; its coarse operator to rounding: keep M^-1 symmetric
+        ac = 0.5 * (ac + ac.T)
+    inverses = []
+    try:
+        for th in (0.5, 1.0):
+            ainv = np.linalg.inv(mc + (th / theta_last) * (ac - mc))
+            if not np.isfinite(ainv).all():
+                raise np.linalg.LinAlgError("non-finite inverse")
+            inverses.append(np.ascontiguousarray(ainv.T))  # stored transposed: entry (I, J) at [J, I]
+    except np.linalg.LinAlgError as e:
+        return None, str(e), time.perf_counter() - t0
+    return inverses, "", time.perf_counter() - t0
+
+
+@dataclass
+class _Pending:
+    """A refresh between its assembly (at ``step``) and the install of its inverses."""
+
+    step: int
+    nc: int
+    cell: float
+    future: object = None   # concurrent.futures.Future of invert_coarse, or None when ``result`` is set
+    result: tuple | None = None
+
+    def get(self):
+        if self.result is None:
+            self.result = self.future.result()
+            self.future = None
+        return self.result
 
 
 class TwoLevel:
@@ -68,11 +127,19 @@ class TwoLevel:
         self.linear, self.model = linear, m
         self.cell = float(cfg.coarse_cell) * m.h  # [m]
         cuda = wp.get_device(dev).is_cuda
-        #: most aggregates (solver.linear.coarse_max; auto: AUTO_MAX of the device)
-        self.nc_max = int(cfg.coarse_max) or AUTO_MAX["cuda" if cuda else "cpu"]
+        #: most aggregates (solver.linear.coarse_max; auto: auto_coarse_max)
+        self.nc_max = int(cfg.coarse_max) or auto_coarse_max(m.n_fluid, cuda)
         self.every = int(cfg.coarse_every)
+        lag = int(cfg.coarse_lag)
+        #: steps from a refresh's assembly to the install of its inverses (solver.linear.coarse_lag; auto: AUTO_LAG)
+        self.lag = AUTO_LAG["cuda" if cuda else "cpu"] if lag < 0 else lag
         #: int32 (N,) aggregate of each row (-1: not an unknown fluid row)
         self.agg = wp.full(m.n, -1, dtype=wp.int32, device=dev)
+        #: int32 (N,) the aggregates of the refresh whose inverses are being computed (-1: none); per particle, so
+        #: a re-sort between the assembly and the install permutes it with the rows (solve/reorder.py)
+        self.agg_next = wp.full(m.n, -1, dtype=wp.int32, device=dev)
+        self._pending: _Pending | None = None
+        self._pool: ThreadPoolExecutor | None = None
         #: int32 (n_boundary,) the wall mirror row of each wall particle at the last assembly (-1: dry)
         self.mirror_of = wp.full(max(m.n_boundary, 1), -1, dtype=wp.int32, device=dev)
         #: float32 (nc_max, nc_max) A_c^-1 [1/kg], transposed (ainv[J, I] is entry (I, J)), for theta = 1/2
@@ -93,8 +160,11 @@ class TwoLevel:
         #: host counters: step of the last refresh (-1: never), refreshes, coarse size, cell [m]
         self.refreshed_at = -1
         self.refreshes = 0
-        #: host wall time [s] of the refreshes so far (device work included: the host reads wait for it)
+        #: host wall time [s] the chunk ends spent on refreshes so far (the device idle meanwhile: assembly,
+        #: transfers, and the inversions or the wait for them), and the inversions' own host time [s] (in a
+        #: worker thread while the device steps on where lag > 0)
         self.refresh_seconds = 0.0
+        self.invert_seconds = 0.0
         self.n_coarse = 0
         self.h_coarse = self.cell
         #: theta of the latest assembly of the ELL rows (set by ViscousSolver.solve; None: no solve yet)
@@ -131,21 +201,48 @@ class TwoLevel:
 
     # -- between chunks (host) ------------------------------------------------------------------
     def due(self, steps: int) -> bool:
-        if self.theta is None:
+        """A refresh may start: a solve has run, none is in flight, coarse_every steps since the last began."""
+        if self.theta is None or self._pending is not None:
             return False
         return self.refreshed_at < 0 or steps - self.refreshed_at >= self.every
 
-    def refresh(self, state, steps: int):
-        """New aggregates from the positions of ``state`` and A_c^-1 from the latest assembled rows (host). On a
-        failure (no unknowns, too many cells, a singular or non-finite coarse operator) the preconditioner stays
-        as it was, aggregates and inverses together."""
+    def at_chunk_end(self, state, steps: int, semi_implicit: bool):
+        """The refresh's host work at the end of a chunk (``steps`` done so far). After a semi-implicit chunk
+        (its last solve's rows are numbered as the fluid is now) a due refresh begins: new aggregates from the
+        positions of ``state``, A_c assembled from the latest rows on the device and copied to the host, its
+        inversion started (in a worker thread where lag > 0). The inverses of a refresh begun ``lag`` or more
+        steps ago are installed first (waiting for them if need be) together with its aggregates, so with
+        lag >= coarse_every a refresh is always in flight. Which chunk end
+        installs them depends on step counts only, so a run is the same however long the inversion takes, and
+        a checkpoint holds a refresh in flight (checkpoint_arrays)."""
+        def ripe():
+            return self._pending is not None and steps >= self._pending.step + self.lag
+
+        if not (ripe() or (semi_implicit and self.due(steps))):
+            return
+        wp.synchronize_device(self.model.device)  # the chunk's own device time is not the refresh's
         t0 = time.perf_counter()
         try:
-            self._refresh(state, steps)
+            if ripe():
+                self._install()
+            if semi_implicit and self.due(steps):
+                self._begin(state, steps)
+                if ripe():  # lag 0
+                    self._install()
         finally:
             self.refresh_seconds += time.perf_counter() - t0
 
-    def _refresh(self, state, steps: int):
+    def refresh(self, state, steps: int):
+        """A refresh begun and installed at once (whatever the lag)."""
+        lag, self.lag = self.lag, 0
+        try:
+            self.at_chunk_end(state, steps, True)
+        finally:
+            self.lag = lag
+
+    def _begin(self, state, steps: int):
+        """Aggregates and A_c of a refresh; its inversion started. On a failure (no unknowns, too many cells) no
+        refresh begins and the preconditioner stays as it was (the next chunk end tries again)."""
         m, lin = self.model, self.linear
         n = m.n_fluid
         x = state.x.numpy()[:n]
@@ -167,40 +264,44 @@ class TwoLevel:
             return
         agg = np.full(m.n, -1, np.int32)
         agg[idx] = inv.reshape(-1).astype(np.int32)
-        # the rows of the latest assembly, summed by the new aggregates (into a scratch copy of agg: the live one
-        # changes only with the inverses that match it)
-        agg_dev = wp.array(agg, dtype=wp.int32, device=m.device)
+        # the rows of the latest assembly, summed by the new aggregates (into agg_next: the live agg changes only
+        # with the inverses that match it)
+        self.agg_next.assign(agg)
         self.mirror_of.fill_(-1)
         if lin.implicit_walls:
             wp.launch(K2.coarse_mirror_index, dim=max(m.n_boundary, 1), device=m.device,
                       inputs=[lin.wet_rows, lin.n_wet, m.n_fluid], outputs=[self.mirror_of])
         self._ac.zero_()
         wp.launch(K2.coarse_assemble, dim=n, device=m.device,
-                  inputs=[agg_dev, lin.cols, lin.vals, lin.count, lin.k_max, lin.wcols, lin.wvals, lin.wcount,
+                  inputs=[self.agg_next, lin.cols, lin.vals, lin.count, lin.k_max, lin.wcols, lin.wvals, lin.wcount,
                           lin.k_wall, lin.ss, self.mirror_of, lin.bcols, lin.bvals, lin.bcount, lin.k_b, lin.ss_b,
                           m.n_fluid, lin.wall_diag, m.mass, m.kind, state.active],
                   outputs=[self._ac])
-        ac = self._ac.numpy()[:nc, :nc]
-        if lin.method == "cg":  # A is symmetric there; its coarse operator to rounding: keep M^-1 symmetric
-            ac = 0.5 * (ac + ac.T)
+        ac = self._ac.numpy()[:nc, :nc].copy()
         mc = np.diag(np.bincount(agg[idx], weights=m.mass.numpy()[idx].astype(np.float64), minlength=nc))
-        inverses = []
-        try:
-            for th in (0.5, 1.0):
-                ainv = np.linalg.inv(mc + (th / self.theta) * (ac - mc))
-                if not np.isfinite(ainv).all():
-                    raise np.linalg.LinAlgError("non-finite inverse")
-                inverses.append(ainv.T)  # stored transposed: entry (I, J) at [J, I]
-        except np.linalg.LinAlgError as e:  # a preconditioner, not the answer: keep the previous one
-            log.warning("two-level preconditioner: the coarse operator (%d aggregates) is singular (%s); kept "
-                        "the previous one", nc, e)
-            return
-        wp.copy(self.agg, agg_dev)
-        self._set_inverses(nc, inverses)
+        args = (ac, mc, self.theta, lin.method == "cg")
         self.refreshed_at = int(steps)
+        if self.lag == 0:
+            self._pending = _Pending(steps, nc, cell, result=invert_coarse(*args))
+        else:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lavastruct-coarse")
+            self._pending = _Pending(steps, nc, cell, future=self._pool.submit(invert_coarse, *args))
+
+    def _install(self):
+        """The pending refresh's aggregates and inverses made live (all or nothing)."""
+        pend, self._pending = self._pending, None
+        inverses, why, seconds = pend.get()
+        self.invert_seconds += seconds
+        if inverses is None:  # a preconditioner, not the answer: keep the previous one
+            log.warning("two-level preconditioner: the coarse operator (%d aggregates) is singular (%s); kept "
+                        "the previous one", pend.nc, why)
+            return
+        wp.copy(self.agg, self.agg_next)
+        self._set_inverses(pend.nc, inverses)
         self.refreshes += 1
-        self.n_coarse = nc
-        self.h_coarse = cell
+        self.n_coarse = pend.nc
+        self.h_coarse = pend.cell
 
     def _set_inverses(self, nc: int, inverses):
         """Upload the transposed inverses (theta = 1/2, then 1; (nc, nc) each) into the padded device arrays and
@@ -213,46 +314,67 @@ class TwoLevel:
 
     # -- checkpoints -------------------------------------------------------------------------------
     def checkpoint_arrays(self) -> dict:
+        """The live aggregates and inverses, and those of a refresh in flight (its inversion waited for): a run
+        resumed from them installs it at the chunk end the uninterrupted run does."""
         nc = self.n_coarse
+        pend = self._pending
+        pending = pend is not None and pend.get()[0] is not None  # a failed one installs nothing: not kept
         out = dict(coarse_counters=np.array([self.refreshed_at, self.refreshes, nc,
-                                             -1 if self.theta is None else self.theta, self.h_coarse], np.float64))
+                                             -1 if self.theta is None else self.theta, self.h_coarse,
+                                             pend.step if pending else -1, pend.nc if pending else 0,
+                                             pend.cell if pending else 0.0], np.float64))
         if nc:
             out["coarse_agg"] = self.agg.numpy()
             for th, name in ((0.5, "coarse_ainv_half"), (1.0, "coarse_ainv_one")):
                 out[name] = self.ainv[th].numpy()[:nc, :nc].copy()
+        if pending:
+            out["coarse_next_agg"] = self.agg_next.numpy()
+            out["coarse_next_ainv_half"], out["coarse_next_ainv_one"] = pend.get()[0]
         return out
+
+    def _checked(self, arrays: dict, prefix: str, nc: int, path: str):
+        """(agg, [inverse at 1/2, at 1]) of a checkpoint, refused (SceneError) when they do not fit this scene."""
+        from ..errors import SceneError
+
+        agg = arrays.get(f"{prefix}agg")
+        inv = [arrays.get(f"{prefix}ainv_{k}") for k in ("half", "one")]
+        ok = agg is not None and agg.shape == (self.model.n,) and all(a is not None and a.shape == (nc, nc)
+                                                                        for a in inv)
+        if ok:
+            nf = self.model.n_fluid
+            ok = bool(np.all(agg[nf:] == -1) and agg.min() >= -1 and agg.max() < nc)
+        if not ok:
+            raise SceneError(f"{path}: the two-level preconditioner's arrays ({prefix}agg, {prefix}ainv_*) do not "
+                             f"fit this scene ({self.model.n} particles, {nc} aggregates); cannot resume")
+        return agg.astype(np.int32), inv
 
     def restore(self, arrays: dict, path=""):
         """Load ``checkpoint_arrays``' output. A checkpoint without them (Jacobi, or before the first refresh)
         leaves the preconditioner as built; one of more aggregates than this device's coarse_max (a CUDA run
         resumed on the CPU) starts again from Jacobi with a refresh due (a warning); arrays that do not fit this
         scene are refused."""
-        from ..errors import SceneError
-
         c = arrays.get("coarse_counters")
         if c is None:
             return
         nc = int(c[2])
-        if nc > self.nc_max:
+        pending = c.size >= 8 and c[5] >= 0
+        big = max(nc, int(c[6]) if pending else 0)
+        if big > self.nc_max:
             log.warning("%s: the checkpoint's two-level preconditioner has %d aggregates, more than this run's "
-                        "coarse_max %d: it starts again from Jacobi and refreshes after the first chunk", path, nc,
+                        "coarse_max %d: it starts again from Jacobi and refreshes after the first chunk", path, big,
                         self.nc_max)
             return
-        if nc:
-            agg = arrays.get("coarse_agg")
-            inv = [arrays.get(k) for k in ("coarse_ainv_half", "coarse_ainv_one")]
-            ok = agg is not None and agg.shape == (self.model.n,) and all(a is not None and a.shape == (nc, nc)
-                                                                            for a in inv)
-            if ok:
-                nf = self.model.n_fluid
-                ok = bool(np.all(agg[nf:] == -1) and agg.min() >= -1 and agg.max() < nc)
-            if not ok:
-                raise SceneError(f"{path}: the two-level preconditioner's arrays (coarse_agg, coarse_ainv_*) do not "
-                                 f"fit this scene ({self.model.n} particles, {nc} aggregates); cannot resume")
+        live = self._checked(arrays, "coarse_", nc, path) if nc else None
+        nxt = self._checked(arrays, "coarse_next_", int(c[6]), path) if pending else None
         self.refreshed_at, self.refreshes = int(c[0]), int(c[1])
         self.theta = None if c[3] < 0 else float(c[3])
         self.h_coarse = float(c[4])
         self.n_coarse = nc
-        if nc:
-            self.agg.assign(agg.astype(np.int32))
-            self._set_inverses(nc, inv)
+        if live is not None:
+            self.agg.assign(live[0])
+            self._set_inverses(nc, live[1])
+        self._pending = None
+        self.agg_next.fill_(-1)
+        if nxt is not None:
+            self.agg_next.assign(nxt[0])
+            self._pending = _Pending(int(c[5]), int(c[6]), float(c[7]), result=(nxt[1], "", 0.0))
