@@ -219,6 +219,9 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
         # (solver.resort_every; the window's own sorts are timed)
         steps_now = sim.stepper.total_steps()
         reorder.sort(sim.state.x, steps_now)
+    coarse = getattr(getattr(sim, "stepper", None), "coarse", None)
+    if warmup and coarse is not None:
+        coarse.settle()  # a two-level refresh of the warm-up in flight (coarse_lag) is live in the timed window
     wp.synchronize_device(device)
     warm_s = time.perf_counter() - t0
     time0 = sim.time()
@@ -276,7 +279,6 @@ def run_variant(scene_path, overrides, device, steps=200, sim_time=0.0, warmup=5
                    cg_tolerance=lin["tolerance"], cg_method=lin.get("method"), operator=scene.solver.linear.operator,
                    preset=scene.solver.linear.preset,
                    preconditioner=getattr(scene.solver.linear, "preconditioner", "jacobi"))
-    coarse = getattr(getattr(sim, "stepper", None), "coarse", None)
     if coarse is not None:  # the two-level preconditioner (solve/coarse.py)
         out.update(coarse_size=coarse.n_coarse, coarse_refreshes=coarse.refreshes, coarse_cell_m=coarse.h_coarse,
                    coarse_every=coarse.every, coarse_lag=coarse.lag,

@@ -18,7 +18,8 @@ How it is kept out of the step (no host work inside a step, CUDA-graph safe):
   ``coarse_every`` steps (the first after the first chunk: until its install A_c^-1 is zero and the
   preconditioner is Jacobi), and installed at the first chunk end ``coarse_lag`` steps later (auto: 100 on
   CUDA, where a worker thread inverts while the device steps on; 0 on the CPU: at once). The chunk end that
-  installs it follows from step counts alone, so the run does not depend on how long the inversion took. Between refreshes the particles move and the operator changes, and A_c^-1 is that of the
+  installs it follows from step counts alone, so the run does not depend on how long the inversion took.
+  Between refreshes the particles move and the operator changes, and A_c^-1 is that of the
   refresh: the preconditioner is fixed within every solve (so BiCGSTAB is unchanged) and a little staler each
   step, which costs iterations, never accuracy (every solve still meets its tolerance). D_c is summed at
   every solve from that solve's own D, so M^-1 stays symmetric positive definite with a stale A_c^-1
@@ -230,6 +231,14 @@ class TwoLevel:
                 if ripe():  # lag 0
                     self._install()
         finally:
+            self.refresh_seconds += time.perf_counter() - t0
+
+    def settle(self):
+        """Install a refresh in flight now, whatever the lag (benchmarks: a timed window that starts with the
+        preconditioner of its warm-up live)."""
+        if self._pending is not None:
+            t0 = time.perf_counter()
+            self._install()
             self.refresh_seconds += time.perf_counter() - t0
 
     def refresh(self, state, steps: int):
