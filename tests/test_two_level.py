@@ -309,7 +309,7 @@ def test_two_level_with_the_matrix_free_operator_is_exit_2(tmp_path):
 
 
 @pytest.mark.parametrize("key,bad", [("preconditioner", '"ilu"'), ("coarse_max", "-1"), ("coarse_every", "-3"),
-                                     ("coarse_cell", "0")])
+                                     ("coarse_cell", "0"), ("coarse_lag", "-2")])
 def test_bad_preconditioner_keys_are_exit_2(key, bad, tmp_path):
     r = _cli("run", DAM, "--out", tmp_path / "o", "--no-progress", "--set", f"solver.linear.{key}={bad}")
     assert r.returncode == 2, r.stderr
