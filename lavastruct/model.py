@@ -348,7 +348,8 @@ def device_bytes_per_particle(scene) -> float:
         if implicit:
             per += 72 + 4  # BiCGSTAB vectors; the wet wall rows (boundary rows only: an upper bound)
         if lin.preconditioner == "two_level":
-            per += 4 + 4  # its aggregates and mirror index (solve/coarse.py; its coarse matrices: estimate_memory)
+            per += 4 + 4 + 4  # its aggregates, those of a refresh in flight and the mirror index (solve/coarse.py;
+            # its coarse matrices: estimate_memory)
     elif s.scheme in ("semi_implicit", "auto"):
         per += 24
     per += 4  # the row order's ids (solve/reorder.py)

@@ -235,36 +235,69 @@ def test_rows_that_stop_being_unknowns_between_refreshes_are_left_alone(layout):
 
 
 def test_a_lagged_refresh_installs_the_inverse_of_its_own_assembly_steps_later():
-    """solver.linear.coarse_lag (CUDA's auto: 100 steps; the host inverts in a worker thread meanwhile): a refresh
-    begun at the end of the first chunk (step 10) with a lag of 20 steps leaves the preconditioner Jacobi's (no
-    aggregates live) until the chunk end of step 30, which installs what a refresh without lag installs at step 10,
-    bit for bit: the same aggregates (compared in build order, the fluid re-sorted every 10 steps between
-    assembly and install, which permutes agg_next with the rows) and the same inverses (one float64 inversion of
-    the same matrix); steps 11-30 take Jacobi's iterations exactly (the same run, the same preconditioner)."""
-    resort = ["solver.resort_every=10"]
+    """solver.linear.coarse_lag (CUDA's auto: 400 steps; the host inverts in a worker thread meanwhile). The
+    run's first refresh (step 10) is installed at once, lag or not. The second, begun at step 30 (coarse_every
+    20) with a lag of 20 steps, leaves the first's inverse live until the chunk end of step 50, which installs
+    what a refresh without lag installs at step 30, bit for bit: the same aggregates (compared in build order,
+    the fluid re-sorted every 10 steps between assembly and install, which permutes agg_next with the rows) and
+    the same inverses (one float64 inversion of the same matrix: the two runs are the same run to step 30).
+    Steps 31-50 take exactly the iterations of a run that keeps the first inverse (coarse_every 1000)."""
+    resort = ["solver.resort_every=10", "solver.linear.coarse_every=20"]
     now = _sim(CRUCIBLE, CAP + TWO + resort + ["solver.linear.coarse_lag=0"])
-    _advance(now, 10)
     lagged = _sim(CRUCIBLE, CAP + TWO + resort + ["solver.linear.coarse_lag=20"])
-    jac = _sim(CRUCIBLE, CAP + JACOBI + resort)
-    _advance(lagged, 10)
-    _advance(jac, 10)
+    kept = _sim(CRUCIBLE, CAP + TWO + ["solver.resort_every=10", "solver.linear.coarse_every=1000"])
+    for sim in (now, lagged, kept):
+        _advance(sim, 10)
+        assert _linear(sim).coarse.refreshes == 1  # the first at once
+    _advance(now, 20)
+    _advance(lagged, 20)
+    _advance(kept, 20)
     cz = _linear(lagged).coarse
-    assert cz.lag == 20 and cz.refreshes == 0 and cz._pending is not None and cz.refreshed_at == 10
+    assert cz.lag == 20 and cz.refreshes == 1 and cz._pending is not None and cz.refreshed_at == 30
     its = {}
-    for name, sim in (("lagged", lagged), ("jacobi", jac)):
+    for name, sim in (("lagged", lagged), ("kept", kept)):
         _linear(sim).read_history()
         _advance(sim, 10)
         its[name] = _linear(sim).read_history()[:, 0]
-    assert cz.refreshes == 0 and cz.n_coarse == 0
-    assert np.array_equal(its["lagged"], its["jacobi"]), its
+    assert cz.refreshes == 1
+    assert np.array_equal(its["lagged"], its["kept"]), its
     _advance(lagged, 10)
-    assert cz.refreshes == 1 and cz._pending is None and lagged.stepper.reorder.sorts >= 2
+    _advance(kept, 10)
+    assert cz.refreshes == 2 and cz._pending.step == 50 and lagged.stepper.reorder.sorts >= 4  # the next begun
     ref = _linear(now).coarse
+    assert ref.refreshes == 2 and ref.refreshed_at == 30
     assert cz.n_coarse == ref.n_coarse > 20
     assert np.array_equal(lagged.in_build_order(cz.agg.numpy()), now.in_build_order(ref.agg.numpy()))
     for th in (0.5, 1.0):
         assert np.array_equal(cz.ainv[th].numpy(), ref.ainv[th].numpy())
-    assert cz.invert_seconds > 0
+
+
+def test_a_failed_refresh_in_flight_is_checkpointed_and_holds_off_the_next(monkeypatch, caplog):
+    """A refresh whose inversion fails (a singular coarse operator) installs nothing and keeps the live inverse;
+    until its install step it holds off the next refresh. A checkpoint taken while it is in flight keeps it (its
+    step, size 0 = failed, no arrays), so a resumed run begins the next refresh at the step the uninterrupted
+    run does (a review found a resumed run began it 10 steps earlier)."""
+    import lavastruct.solve.coarse as C
+
+    sim = _sim(CRUCIBLE, CAP + TWO + ["solver.linear.coarse_every=20", "solver.linear.coarse_lag=35"])
+    _advance(sim, 10)
+    cz = _linear(sim).coarse
+    assert cz.refreshes == 1
+    live = cz.ainv[1.0].numpy().copy()
+    monkeypatch.setattr(C, "invert_coarse", lambda *a: (None, "forced for the test", 0.0))
+    _advance(sim, 20)
+    assert cz._pending.step == 30
+    arrays = cz.checkpoint_arrays()
+    c = arrays["coarse_counters"]
+    assert c[5] == 30 and c[6] == 0 and "coarse_next_agg" not in arrays
+    cz._pending = None
+    cz.restore(arrays)
+    assert cz._pending is not None and cz._pending.step == 30
+    assert not cz.due(60)  # held off until its install at the chunk end of step 70 (30 + 35, rounded up)
+    _advance(sim, 40)
+    assert cz.refreshes == 1 and cz._pending.step == 70
+    assert np.array_equal(cz.ainv[1.0].numpy(), live)
+    assert "refresh begun at step 30 installs nothing (its inversion failed before the checkpoint)" in caplog.text
 
 
 def _cli(*args):
@@ -277,9 +310,9 @@ def test_resume_with_the_two_level_preconditioner_is_bit_identical(tmp_path, lag
     """A viscous dam break with refreshes every 20 steps and re-sorts of the fluid every 10 (which permute the
     aggregates with the rows), stopped and resumed from a checkpoint taken between two refreshes (which holds
     the aggregates, both coarse inverses and the step of the last refresh), writes the uninterrupted run's
-    result.h5 bit for bit (CPU: fixed kernel order). With a lag of 35 steps (> coarse_every: a refresh is
-    always in flight after the first chunk) the checkpoint also holds the refresh in flight, installed by the
-    resumed run at the chunk end the uninterrupted run installs it."""
+    result.h5 bit for bit (CPU: fixed kernel order). With a lag of 35 steps (> coarse_every: after the run's
+    first refresh, installed at once, one is always in flight) the checkpoint also holds the refresh in flight,
+    installed by the resumed run at the chunk end the uninterrupted run installs it."""
     ov = ["--set", "output.interval=0.01", "--set", "output.checkpoint_every_steps=30", "--set", "solver.dp=0.04",
           "--set", 'solver.linear.preconditioner="two_level"', "--set", "solver.linear.coarse_every=20",
           "--set", "solver.sync_interval=10", "--set", "solver.resort_every=10",

@@ -81,12 +81,13 @@ class LinearSolverConfig:
                                    "against the fluid rows' work)",
                             ge=0)
     coarse_every: int = param(500, doc="two_level: steps between refreshes of the aggregates and the coarse "
-                                       "inverse (host work at the end of a chunk)", gt=0)
+                                       "inverse (host work at the end of a chunk; one begins only once the one "
+                                       "before is installed, so at least coarse_lag steps apart)", gt=0)
     coarse_lag: int = param(-1, doc="two_level: steps from a refresh's assembly to the first solve that uses its "
                                     "inverse, which the host computes meanwhile while the device steps on (the "
                                     "end of the first chunk that many steps later; 0: the same chunk end, the "
-                                    "host waits); -1 = auto: 100 on CUDA, 0 on the CPU (where the host's cores "
-                                    "are the device's)", ge=-1)
+                                    "host waits; a run's first refresh is installed at once); -1 = auto: 400 on "
+                                    "CUDA, 0 on the CPU (where the host's cores are the device's)", ge=-1)
     implicit_walls: bool = param(True, doc="solve the no-slip wall velocity (solver.noslip) with the unknowns "
                                            "(non-symmetric: BiCGSTAB; assembled operator only) instead of lagging "
                                            "it one stage (symmetric: CG)")

@@ -16,8 +16,9 @@ How it is kept out of the step (no host work inside a step, CUDA-graph safe):
 - A_c is assembled on the device from the ELL rows of the latest solve (a corrector, theta = 1, its dt),
   copied to the host and inverted there (float64) at a refresh: begun at the end of a chunk, every
   ``coarse_every`` steps (the first after the first chunk: until its install A_c^-1 is zero and the
-  preconditioner is Jacobi), and installed at the first chunk end ``coarse_lag`` steps later (auto: 100 on
-  CUDA, where a worker thread inverts while the device steps on; 0 on the CPU: at once). The chunk end that
+  preconditioner is Jacobi), and installed at the first chunk end ``coarse_lag`` steps later (auto: 400 on
+  CUDA, where a worker thread inverts while the device steps on; 0 on the CPU: at once; a run's first
+  refresh is installed at once too). The chunk end that
   installs it follows from step counts alone, so the run does not depend on how long the inversion took.
   Between refreshes the particles move and the operator changes, and A_c^-1 is that of the
   refresh: the preconditioner is fixed within every solve (so BiCGSTAB is unchanged) and a little staler each
@@ -35,7 +36,7 @@ How it is kept out of the step (no host work inside a step, CUDA-graph safe):
   stay valid after it.
 
 Memory (model.memory_estimate counts it): 2 coarse inverses of coarse_max^2 float32, one float64 assembly
-buffer of the same size, 4 B a particle (agg) and 4 B a boundary particle (mirror_of): 64 MB at
+buffer of the same size, 8 B a particle (agg, agg_next) and 4 B a boundary particle (mirror_of): 64 MB at
 coarse_max = 2048 (at most that on the CPU too, where auto follows the fluid: 1 MB at 260 aggregates).
 """
 
@@ -78,9 +79,13 @@ def auto_coarse_max(n_fluid: int, cuda: bool) -> int:
 
 
 #: coarse_lag = -1 (auto): steps from a refresh's assembly to the install of its inverse. On CUDA the host inverts
-#: while the device steps on (two dense inversions of 2,048^2 took 2.4 s on a 2-core CPU, several hundred steps of
-#: a GPU run at a few ms a step); on the CPU the host's cores are the device's, so it waits instead.
-AUTO_LAG = {"cuda": 100, "cpu": 0}
+#: while the device steps on: one float64 inversion of 2,048^2 took 0.52 s on a 2-core CPU (numpy), so two take
+#: about a second there and a few tenths on a GPU machine's 16 cores, some hundred steps at the 3 ms a step the
+#: issue-12 target needs; 400 steps leave room for a slow host and stay under coarse_every (a stale inverse cost
+#: no iterations over 400 and 2,000 steps, above). On the CPU the host's cores are the device's: it waits. The
+#: first refresh of a run (no coarse operator live yet) is installed at once whatever the lag: waiting for it
+#: costs less than hundreds of steps on Jacobi.
+AUTO_LAG = {"cuda": 400, "cpu": 0}
 
 
 def invert_coarse(ac: np.ndarray, mc: np.ndarray, theta_last: float, symmetric: bool):
@@ -98,7 +103,7 @@ def invert_coarse(ac: np.ndarray, mc: np.ndarray, theta_last: float, symmetric: 
                 raise np.linalg.LinAlgError("non-finite inverse")
             inverses.append(np.ascontiguousarray(ainv.T))  # stored transposed: entry (I, J) at [J, I]
     except np.linalg.LinAlgError as e:
-        return None, str(e), time.perf_counter() - t0
+        return None, f"the coarse operator of {ac.shape[0]} aggregates is singular: {e}", time.perf_counter() - t0
     return inverses, "", time.perf_counter() - t0
 
 
@@ -158,7 +163,8 @@ class TwoLevel:
         #: columns a thread of coarse_product sums (CUDA: many threads a row; CPU: one)
         self.chunk = 128 if cuda else self.nc_max
         self.parts = -(-self.nc_max // self.chunk)
-        #: host counters: step of the last refresh (-1: never), refreshes, coarse size, cell [m]
+        #: host counters: step the last refresh began (-1: never; one that failed included), refreshes installed,
+        #: coarse size, cell [m]
         self.refreshed_at = -1
         self.refreshes = 0
         #: host wall time [s] the chunk ends spent on refreshes so far (the device idle meanwhile: assembly,
@@ -213,11 +219,13 @@ class TwoLevel:
         positions of ``state``, A_c assembled from the latest rows on the device and copied to the host, its
         inversion started (in a worker thread where lag > 0). The inverses of a refresh begun ``lag`` or more
         steps ago are installed first (waiting for them if need be) together with its aggregates, so with
-        lag >= coarse_every a refresh is always in flight. Which chunk end
+        lag >= coarse_every a refresh is always in flight and they begin every lag steps (rounded up to a
+        chunk end). The first refresh of a run (no coarse operator live) is installed at once. Which chunk end
         installs them depends on step counts only, so a run is the same however long the inversion takes, and
         a checkpoint holds a refresh in flight (checkpoint_arrays)."""
-        def ripe():
-            return self._pending is not None and steps >= self._pending.step + self.lag
+        def ripe():  # the first refresh (nothing live) at once
+            lag = self.lag if self.n_coarse else 0
+            return self._pending is not None and steps >= self._pending.step + lag
 
         if not (ripe() or (semi_implicit and self.due(steps))):
             return
@@ -228,7 +236,7 @@ class TwoLevel:
                 self._install()
             if semi_implicit and self.due(steps):
                 self._begin(state, steps)
-                if ripe():  # lag 0
+                if ripe():  # lag 0, or the first refresh
                     self._install()
         finally:
             self.refresh_seconds += time.perf_counter() - t0
@@ -240,14 +248,6 @@ class TwoLevel:
             t0 = time.perf_counter()
             self._install()
             self.refresh_seconds += time.perf_counter() - t0
-
-    def refresh(self, state, steps: int):
-        """A refresh begun and installed at once (whatever the lag)."""
-        lag, self.lag = self.lag, 0
-        try:
-            self.at_chunk_end(state, steps, True)
-        finally:
-            self.lag = lag
 
     def _begin(self, state, steps: int):
         """Aggregates and A_c of a refresh; its inversion started. On a failure (no unknowns, too many cells) no
@@ -303,8 +303,8 @@ class TwoLevel:
         inverses, why, seconds = pend.get()
         self.invert_seconds += seconds
         if inverses is None:  # a preconditioner, not the answer: keep the previous one
-            log.warning("two-level preconditioner: the coarse operator (%d aggregates) is singular (%s); kept "
-                        "the previous one", pend.nc, why)
+            log.warning("two-level preconditioner: the refresh begun at step %d installs nothing (%s); kept the "
+                        "previous coarse operator", pend.step, why)
             return
         wp.copy(self.agg, self.agg_next)
         self._set_inverses(pend.nc, inverses)
@@ -327,18 +327,20 @@ class TwoLevel:
         resumed from them installs it at the chunk end the uninterrupted run does."""
         nc = self.n_coarse
         pend = self._pending
-        pending = pend is not None and pend.get()[0] is not None  # a failed one installs nothing: not kept
+        # a refresh in flight: its step, size (0: its inversion failed, it will install nothing but holds off the
+        # next one until its install step, as in the uninterrupted run) and cell
+        inverses = None if pend is None else pend.get()[0]
+        p_step, p_nc = (-1, 0) if pend is None else (pend.step, 0 if inverses is None else pend.nc)
         out = dict(coarse_counters=np.array([self.refreshed_at, self.refreshes, nc,
                                              -1 if self.theta is None else self.theta, self.h_coarse,
-                                             pend.step if pending else -1, pend.nc if pending else 0,
-                                             pend.cell if pending else 0.0], np.float64))
+                                             p_step, p_nc, 0.0 if pend is None else pend.cell], np.float64))
         if nc:
             out["coarse_agg"] = self.agg.numpy()
             for th, name in ((0.5, "coarse_ainv_half"), (1.0, "coarse_ainv_one")):
                 out[name] = self.ainv[th].numpy()[:nc, :nc].copy()
-        if pending:
+        if p_nc:  # float32, as installed (_set_inverses)
             out["coarse_next_agg"] = self.agg_next.numpy()
-            out["coarse_next_ainv_half"], out["coarse_next_ainv_one"] = pend.get()[0]
+            out["coarse_next_ainv_half"], out["coarse_next_ainv_one"] = (a.astype(np.float32) for a in inverses)
         return out
 
     def _checked(self, arrays: dict, prefix: str, nc: int, path: str):
@@ -367,14 +369,15 @@ class TwoLevel:
             return
         nc = int(c[2])
         pending = c.size >= 8 and c[5] >= 0
-        big = max(nc, int(c[6]) if pending else 0)
+        p_nc = int(c[6]) if pending else 0
+        big = max(nc, p_nc)
         if big > self.nc_max:
             log.warning("%s: the checkpoint's two-level preconditioner has %d aggregates, more than this run's "
                         "coarse_max %d: it starts again from Jacobi and refreshes after the first chunk", path, big,
                         self.nc_max)
             return
         live = self._checked(arrays, "coarse_", nc, path) if nc else None
-        nxt = self._checked(arrays, "coarse_next_", int(c[6]), path) if pending else None
+        nxt = self._checked(arrays, "coarse_next_", p_nc, path) if p_nc else None
         self.refreshed_at, self.refreshes = int(c[0]), int(c[1])
         self.theta = None if c[3] < 0 else float(c[3])
         self.h_coarse = float(c[4])
@@ -386,4 +389,7 @@ class TwoLevel:
         self.agg_next.fill_(-1)
         if nxt is not None:
             self.agg_next.assign(nxt[0])
-            self._pending = _Pending(int(c[5]), int(c[6]), float(c[7]), result=(nxt[1], "", 0.0))
+            self._pending = _Pending(int(c[5]), p_nc, float(c[7]), result=(nxt[1], "", 0.0))
+        elif pending:  # one whose inversion failed before the checkpoint
+            why = "its inversion failed before the checkpoint"
+            self._pending = _Pending(int(c[5]), 0, float(c[7]), result=(None, why, 0.0))
