@@ -18,6 +18,7 @@
 # the cap at four Krylov tolerances (issue 12), precond = the crucible at the cap with the two-level preconditioner
 # against Jacobi (issue 12). A short call:
 #   DRAG_A="4 6 8" DRAG_VARIANTS=0 STOKES_A="4 6" bash benchmarks/gpu_session.sh drag+stokes
+# Then, here: python benchmarks/targets.py FILES_AT (issue 12's targets met / missed / no data, and a table).
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"

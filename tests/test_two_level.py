@@ -60,6 +60,17 @@ def _force_cuda_layout(sim):
     cz.parts = -(-cz.nc_max // cz.chunk)
 
 
+def _refreshed(layout):
+    """The crucible at the cap after its first chunk (10 steps: one refresh), in the CPU's or CUDA's layout."""
+    sim = _sim(CRUCIBLE, CAP + TWO)
+    if layout == "cuda":
+        _force_cuda_layout(sim)
+    _advance(sim, 10)
+    lin = _linear(sim)
+    assert lin.coarse.refreshes == 1
+    return sim, lin, lin.coarse
+
+
 @pytest.mark.parametrize("layout", ["cpu", "cuda"])
 def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product(layout):
     """After a refresh, the stored coarse inverse applied to P^T A P e gives back e for random coarse vectors e,
@@ -69,13 +80,8 @@ def test_coarse_inverse_inverts_the_galerkin_operator_of_the_solvers_product(lay
     comparison is in float32 (the inverse is stored in float32): 1e-4 of |e| is ~100 float32 roundings of the
     inverse's entries summed over a row of up to a few hundred terms. In CUDA's layout
     (forced on the CPU) the aggregates are the same and the run's iterations within one a solve of the CPU's."""
-    sim = _sim(CRUCIBLE, CAP + TWO)
-    if layout == "cuda":
-        _force_cuda_layout(sim)
-    _advance(sim, 10)
-    lin = _linear(sim)
-    cz = lin.coarse
-    assert cz.refreshes == 1 and cz.theta == 1.0
+    sim, lin, cz = _refreshed(layout)
+    assert cz.theta == 1.0
     nc, nf = cz.n_coarse, sim.model.n_fluid
     agg = cz.agg.numpy()
     assert nc > 20 and agg[:nf].max() == nc - 1 and np.all(agg[nf:] == -1)
@@ -197,13 +203,7 @@ def test_rows_that_stop_being_unknowns_between_refreshes_are_left_alone(layout):
     leaves (1e-5 of the largest speed, as test_two_level_reaches_the_jacobi_answer_in_fewer_iterations) in no
     more iterations. In CUDA's layout (forced on the CPU) the restriction runs inside the fused BiCGSTAB's
     vector kernels (sph/two_level.py bicg_p_restrict, bicg_s_restrict)."""
-    sim = _sim(CRUCIBLE, CAP + TWO)
-    if layout == "cuda":
-        _force_cuda_layout(sim)
-    _advance(sim, 10)
-    lin = _linear(sim)
-    cz = lin.coarse
-    assert cz.refreshes == 1
+    sim, lin, cz = _refreshed(layout)
     agg = cz.agg.numpy()
     rows = np.arange(agg.size)
     off = np.isin(agg, np.arange(5)) | ((rows % 7 == 0) & (agg >= 0))
