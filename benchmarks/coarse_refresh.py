@@ -42,7 +42,9 @@ def main(argv=None):
     out = dict(benchmark="coarse_refresh", scene=a.scene, overrides=a.set, steps=a.steps, chunk=a.chunk,
                commit=commit(), date=utc_now(), machine=machine_info(a.device), rows=[])
     for every in a.every:
-        ov = a.set + ['solver.linear.preconditioner="two_level"', f"solver.linear.coarse_every={every}"]
+        # lag 0: each refresh live at once, so that coarse_every is the staleness studied (CUDA's auto lag is 400)
+        ov = a.set + ['solver.linear.preconditioner="two_level"', f"solver.linear.coarse_every={every}",
+                      "solver.linear.coarse_lag=0"]
         sim = Simulation(load_scene(a.scene, overrides=ov), a.device)
         lin = active_solver(sim).linear
         per_chunk = []
