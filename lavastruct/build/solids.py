@@ -75,20 +75,39 @@ def load_mesh(path: str, scale: float, translate, key: str):
     return v, np.asarray(mesh.faces, np.int32)
 
 
+#: mesh_sdf queries the mesh only within this fraction of its bounding box's largest side around the box
+MESH_SDF_PAD = 0.05
+
+
 def mesh_sdf(vertices: np.ndarray, faces: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Exact distance to a closed triangle mesh, negative inside (Warp BVH query on the CPU)."""
+    """Signed distance to a closed triangle mesh, negative inside (a Warp BVH query with the winding number, on
+    CUDA where present). Exact within MESH_SDF_PAD x the largest side of the mesh's bounding box around that box;
+    farther out, the distance to the box, a lower bound of the distance to the mesh, positive and above the pad,
+    so the sign is exact everywhere. Every caller reads only signs there (build/particles.py: which lattice point
+    is fluid, boundary within layers x dp inside, wall normals from differences dp / 10 apart at boundary
+    particles; build/bodies.py: the same inside a body; scene/loader.py: probes inside a solid). Queries of a
+    small mesh in a large lattice drop by the ratio of volumes: the crucible at dp 0.004 built in 72 s on a
+    2-core CPU, 65 s of them in this function, before."""
     import warp as wp
 
     from ..sph.geometry_kernels import mesh_signed_distance
 
+    pts = np.asarray(pts, float)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    pad = MESH_SDF_PAD * float((hi - lo).max())
+    out = np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1)
+    near = np.nonzero(out <= pad)[0]
+    if near.size == 0:
+        return out
     dev = wp.get_preferred_device()  # CUDA where present (the GPU bundle carries no CPU compiler)
     mesh = wp.Mesh(points=wp.array(vertices.astype(np.float32), dtype=wp.vec3, device=dev),
                    indices=wp.array(faces.astype(np.int32).ravel(), dtype=wp.int32, device=dev),
                    support_winding_number=True)
-    p = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=dev)
-    out = wp.zeros(len(pts), dtype=float, device=dev)
-    wp.launch(mesh_signed_distance, dim=len(pts), inputs=[mesh.id, p, 1.0e6], outputs=[out], device=dev)
-    return out.numpy().astype(float)
+    p = wp.array(pts[near].astype(np.float32), dtype=wp.vec3, device=dev)
+    d = wp.zeros(near.size, dtype=float, device=dev)
+    wp.launch(mesh_signed_distance, dim=near.size, inputs=[mesh.id, p, 1.0e6], outputs=[d], device=dev)
+    out[near] = d.numpy().astype(float)
+    return out
 
 
 def solid_from_config(b, key: str, dp: float, layers: int) -> Solid:
