@@ -126,9 +126,9 @@ if want scale_si; then
   # simulated in at most 2,000 s" (dp 0.0028 is 1.13M particles, 0.00195 about 2.8M: 484k and about 1.4M lava;
   # `lavastruct validate` prints the counts and the time step); wall s per simulated s is in the JSON
   for dp in ${SCALE_SI_DP:-0.004 0.0028 0.00195}; do
-    t=$(tmo ${SCALE_SI_TIMEOUT:-200} benchmarks/run.py) && timeout $t python3 benchmarks/run.py \
+    t=$(tmo ${SCALE_SI_TIMEOUT:-260} benchmarks/run.py) && timeout $t python3 benchmarks/run.py \
       scenarios/crucible_incline.toml --device cuda:0 --dp $dp --set fluid.0.temperature=1100 \
-      --steps ${SCALE_SI_STEPS:-40} --warmup 20 --chunk 20 --timeout 100 --variant semi_implicit \
+      --steps ${SCALE_SI_STEPS:-40} --warmup 20 --chunk 20 --timeout 220 --variant semi_implicit \
       --out "$OUT/run_crucible_scale_si_dp$dp.json" 2>&1 | grep -v "^Warp\|^Module" | tail -3
   done
 fi
