@@ -31,8 +31,7 @@ def test_sphere_distance_exact_near_and_a_positive_lower_bound_far(monkeypatch):
     exact = np.linalg.norm(pts, axis=1) - r
     lo, hi = v.min(0), v.max(0)
     pad = solids.MESH_SDF_PAD * (hi - lo).max()
-    box = np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1)
-    near = box <= pad
+    near = solids.box_sdf(pts, lo, hi) <= pad
     assert near.sum() > 1000 and (~near).sum() > 10000 and (exact[near] < 0).sum() > 500
     monkeypatch.setattr(solids, "MESH_SDF_PAD", 1e3)  # every point queried: the old behaviour
     full = solids.mesh_sdf(v, f, pts)

@@ -197,8 +197,9 @@ def test_two_level_reaches_the_jacobi_answer_in_fewer_iterations(walls):
 def test_rows_that_stop_being_unknowns_between_refreshes_are_left_alone(layout):
     """Fluid rows that leave the domain are deactivated (sph/fluid.py) and keep the aggregate of the last refresh
     until the next one. With every row of five aggregates and every seventh row elsewhere switched off after a
-    refresh, a corrector solve with the two-level preconditioner leaves those rows' velocities exactly as they
-    were (the coarse restriction, D_c and the prolongation skip them; an empty aggregate only adds zeros), meets
+    refresh, a corrector solve with the two-level preconditioner prolongs nothing onto those rows (its last
+    preconditioned vectors are zero there), leaves their velocities exactly as they were (the coarse
+    restriction, D_c and the prolongation skip them; an empty aggregate only adds zeros), meets
     the tolerance, and reaches the answer of the Jacobi solve of the same system to within what the tolerance
     leaves (1e-5 of the largest speed, as test_two_level_reaches_the_jacobi_answer_in_fewer_iterations) in no
     more iterations. In CUDA's layout (forced on the CPU) the restriction runs inside the fused BiCGSTAB's
@@ -223,6 +224,9 @@ def test_rows_that_stop_being_unknowns_between_refreshes_are_left_alone(layout):
         lin.solve(sol.nb, w.xh, w.rhoh, w.mu, w.vh, active, w.dt, 1.0, st.v, u)
         hist = lin.read_history()
         out[name] = (u.numpy(), int(hist[-1, 0]))
+        if name == "two_level":  # the last preconditioned vectors: nothing prolonged onto the rows switched off
+            assert lin.method == "bicgstab"
+            assert np.all(lin.phat.numpy()[off] == 0.0) and np.all(lin.shat.numpy()[off] == 0.0)
     lin.coarse = cz
     assert lin.stats.numpy()[3] == 0, "a solve did not converge"
     (ut, it_t), (uj, it_j) = out["two_level"], out["jacobi"]

@@ -95,7 +95,7 @@ def mesh_sdf(vertices: np.ndarray, faces: np.ndarray, pts: np.ndarray) -> np.nda
     pts = np.asarray(pts, float)
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     pad = MESH_SDF_PAD * float((hi - lo).max())
-    out = np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1)
+    out = box_sdf(pts, lo, hi)
     near = np.nonzero(out <= pad)[0]
     if near.size == 0:
         return out

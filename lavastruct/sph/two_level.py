@@ -36,8 +36,7 @@ import warp as wp
 
 from .kernels import FLUID
 from .rows import Rows, row_of
-from .viscous_implicit import (Q_PAP, Q_RZ, bicg_beta, bicg_s_row, cw, ell_row_stride, is_unknown, ratio3,
-                               slot_read, v3)
+from .viscous_implicit import Q_RZ, bicg_alpha_fused, bicg_p_row, bicg_s_row, cw, ell_row_stride, is_unknown, v3
 
 
 @wp.kernel
@@ -137,14 +136,7 @@ def bicg_p_restrict(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv
     phat = D^-1 p, rc = P^T p (sph/viscous_implicit.py bicg_p; yc zeroed). One launch over the fluid rows, not
     split over CPU threads (atomic adds)."""
     i = wp.tid()
-    if not is_unknown(i, kind, active):
-        phat[i] = wp.vec3(0.0, 0.0, 0.0)
-        restrict_row(i, wp.vec3(0.0, 0.0, 0.0), agg, kind, active, yc, rc)
-        return
-    pi = r[i] + wp.cw_mul(v3(bicg_beta(sc)), p[i] - wp.cw_mul(v3(sc[3]), vv[i]))
-    p[i] = pi
-    phat[i] = dinv[i] * pi
-    restrict_row(i, pi, agg, kind, active, yc, rc)
+    restrict_row(i, bicg_p_row(i, sc, r, vv, dinv, kind, active, p, phat), agg, kind, active, yc, rc)
 
 
 @wp.kernel
@@ -155,10 +147,7 @@ def bicg_s_restrict(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d
     """bicg_s_fused (alpha from acc's slots, kept in sc[2] by thread 0; s = r - alpha v, shat = D^-1 s) and
     coarse_restrict of s in one launch (CUDA's fused BiCGSTAB)."""
     i = wp.tid()
-    al = ratio3(sc[0], slot_read(acc, Q_PAP))
-    if i == 0:
-        sc[2] = al
-    bicg_s_row(i, v3(al), r, vv, dinv, kind, active, s_, shat)
+    bicg_s_row(i, v3(bicg_alpha_fused(i, acc, sc)), r, vv, dinv, kind, active, s_, shat)
     restrict_row(i, s_[i], agg, kind, active, yc, rc)
 
 

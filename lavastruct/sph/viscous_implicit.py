@@ -618,6 +618,21 @@ def bicg_beta(sc: wp.array(dtype=wp.vec3d)):
     return bt
 
 
+@wp.func
+def bicg_p_row(i: int, sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
+               dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
+               p: wp.array(dtype=wp.vec3), phat: wp.array(dtype=wp.vec3)):
+    """Row i of p = r + beta (p - omega v), phat = D^-1 p; returns the new p_i (zero, p_i kept, where row i is
+    not an unknown)."""
+    if not is_unknown(i, kind, active):
+        phat[i] = wp.vec3(0.0, 0.0, 0.0)
+        return wp.vec3(0.0, 0.0, 0.0)
+    pi = r[i] + wp.cw_mul(v3(bicg_beta(sc)), p[i] - wp.cw_mul(v3(sc[3]), vv[i]))
+    p[i] = pi
+    phat[i] = dinv[i] * pi
+    return pi
+
+
 @wp.kernel
 def bicg_p(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.array(dtype=wp.vec3),
            dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
@@ -626,14 +641,8 @@ def bicg_p(sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3), vv: wp.arra
     same float64 operations, so the same value): no one-thread launch before this one in each iteration.
     A row launch (sph/rows.py)."""
     i = row_of(rows, wp.tid())
-    if i < 0:
-        return
-    if not is_unknown(i, kind, active):
-        phat[i] = wp.vec3(0.0, 0.0, 0.0)
-        return
-    pi = r[i] + wp.cw_mul(v3(bicg_beta(sc)), p[i] - wp.cw_mul(v3(sc[3]), vv[i]))
-    p[i] = pi
-    phat[i] = dinv[i] * pi
+    if i >= 0:
+        bicg_p_row(i, sc, r, vv, dinv, kind, active, p, phat)
 
 
 @wp.func
@@ -749,16 +758,23 @@ def bicg_check(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), bb
 # (bicg_alpha and bicg_omega gone). On the CPU each thread's 64-slot sums would cost more than the launches
 # they save, so the CPU keeps the one-thread kernels; forced on the CPU the fused loop is bit-identical.
 
+@wp.func
+def bicg_alpha_fused(i: int, acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d)):
+    """alpha = rho_new / (rhat . v) from acc's slots, every thread its own (the same float64 operations, so the
+    same value); thread 0 keeps it in sc[2] for bicg_xr."""
+    al = ratio3(sc[0], slot_read(acc, Q_PAP))
+    if i == 0:
+        sc[2] = al
+    return al
+
+
 @wp.kernel
 def bicg_s_fused(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), r: wp.array(dtype=wp.vec3),
                  vv: wp.array(dtype=wp.vec3), dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
                  active: wp.array(dtype=wp.int32), s_: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3)):
     """alpha = rho_new / (rhat . v) (bicg_alpha's, from acc's slots; thread 0 keeps it in sc[2]); then bicg_s."""
     i = wp.tid()
-    al = ratio3(sc[0], slot_read(acc, Q_PAP))
-    if i == 0:
-        sc[2] = al
-    bicg_s_row(i, v3(al), r, vv, dinv, kind, active, s_, shat)
+    bicg_s_row(i, v3(bicg_alpha_fused(i, acc, sc)), r, vv, dinv, kind, active, s_, shat)
 
 
 @wp.kernel
