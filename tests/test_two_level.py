@@ -48,9 +48,8 @@ def _advance(sim, steps, chunk=10):
 
 def _force_cuda_layout(sim):
     """What CUDA runs differently, on the CPU (as tests/test_neighbour_list.py test_cuda_layout_of_the_rows): the
-    ELL slot stride N (CUDA's layout with one thread a row, solver.linear.row_lanes = 1), the wet wall rows
-    numbered by an atomic count, the fused BiCGSTAB, and the coarse product in chunks of 32 columns a thread
-    (atomic adds of the chunks)."""
+    ELL slot stride N, the wet wall rows numbered by an atomic count, the fused BiCGSTAB, and the coarse product
+    in chunks of 32 columns a thread (atomic adds of the chunks)."""
     solver = sim.solvers["semi_implicit"]
     nb, lin = solver.nb, solver.linear
     nb.row_stride, nb.slot_stride = 1, sim.model.n

@@ -88,11 +88,6 @@ class LinearSolverConfig:
                                     "end of the first chunk that many steps later; 0: the same chunk end, the "
                                     "host waits; a run's first refresh is installed at once); -1 = auto: 400 on "
                                     "CUDA, 0 on the CPU (where the host's cores are the device's)", ge=-1)
-    row_lanes: int = param(0, choices=(0, 1, 2, 4, 8, 16, 32),
-                           doc="threads a row of the assembled products (the viscous rows and the implicit wall's "
-                               "mirror rows; sph/viscous_implicit.py apply_assembled_lanes), CUDA only: 0 = auto: 16 "
-                               "(one thread a row leaves the GPU waiting on memory at tens of thousands of rows); "
-                               "the CPU always runs one thread a row (its rows split over threads instead)")
     implicit_walls: bool = param(True, doc="solve the no-slip wall velocity (solver.noslip) with the unknowns "
                                            "(non-symmetric: BiCGSTAB; assembled operator only) instead of lagging "
                                            "it one stage (symmetric: CG)")

@@ -161,8 +161,9 @@ class TwoLevel:
         self.yc = wp.zeros((self.nc_max, 1), dtype=wp.vec3, device=dev)
         self.dc = wp.zeros((self.nc_max, 1), dtype=float, device=dev)
         #: columns a thread of coarse_product sums (CUDA: many threads a row, 32 columns each: each column is a
-        #: load in the thread's chain, and at 128 columns the product ran at the memory latency, 26 us a
-        #: launch of 1,443 aggregates on an H100 (benchmarks/RESULTS.md, 2026-12-21); CPU: one thread a row)
+        #: load in the thread's chain, and at 128 columns the product ran at the memory latency, 26 us a launch
+        #: of 1,443 aggregates on an H100 against 14 us at 32 (profile_step.py, benchmarks/RESULTS.md,
+        #: 2026-12-21); CPU: one thread a row)
         self.chunk = 32 if cuda else self.nc_max
         self.parts = -(-self.nc_max // self.chunk)
         #: host counters: step the last refresh began (-1: never; one that failed included), refreshes installed,

@@ -14,7 +14,6 @@ import numpy as np
 import warp as wp
 
 from ..effects import implicit_walls
-from ..sph import row_lanes as KL
 from ..sph import two_level as K2
 from ..sph import viscous_implicit as K
 from .threads import Private, RowLauncher, host_count
@@ -28,9 +27,6 @@ PRESETS = {
     # the source's "customized" threshold: machine epsilon of float32
     "customized": (EPS32, False),
 }
-
-#: solver.linear.row_lanes = 0 (auto) on CUDA: threads a row of the assembled products
-AUTO_ROW_LANES = 16
 
 
 def neighbour_slots(h_factor: float) -> int:
@@ -82,22 +78,17 @@ class ViscousSolver:
         self.k_max = slots if self.operator == "assembled" else 1
         self.k_wall = slots if self.implicit_walls else 0
         self.k_b = slots if self.implicit_walls else 0
-        cuda = wp.get_device(dev).is_cuda
-        #: threads a row of the assembled products (solver.linear.row_lanes; sph/viscous_implicit.py
-        #: apply_assembled_lanes): auto 16 on CUDA, always 1 on the CPU
-        self.lanes = (cfg.row_lanes or AUTO_ROW_LANES) if cuda else 1
-        #: index step between the slots of an ELL row (sph/viscous_implicit.py ell_row_stride): 1 where a row is
-        #: read by one thread in order (the CPU) or by the lanes of one block (CUDA with lanes > 1), N on CUDA with
-        #: one thread a row (slot e of every row together, so that a warp's consecutive rows read one contiguous
-        #: run per slot)
-        self.ss = n if cuda and self.lanes == 1 else 1
+        #: index step between the slots of an ELL row (sph/viscous_implicit.py ell_row_stride): 1 on the CPU (a
+        #: row contiguous, read in order by its one thread), N on CUDA (slot e of every row together, so that a
+        #: warp's consecutive rows read one contiguous run per slot)
+        self.ss = n if wp.get_device(dev).is_cuda else 1
         z = lambda k, dt: wp.zeros(max(k, 1), dtype=dt, device=dev)  # noqa: E731
         self.cols, self.vals = z(n * self.k_max, wp.int32), z(n * self.k_max, float)
         self.wcols, self.wvals, self.wcount = z(n * self.k_wall, wp.int32), z(n * self.k_wall, float), z(n, wp.int32)
         #: the implicit wall mirror's rows, one per wet wall particle (row t for wet_rows[t]): n_boundary rows,
         #: slot stride ss_b (1 on the CPU, n_boundary on CUDA)
         nbr = max(model.n_boundary, 1)
-        self.ss_b = nbr if cuda and self.lanes == 1 else 1
+        self.ss_b = nbr if wp.get_device(dev).is_cuda else 1
         self.bcols, self.bvals = z(nbr * self.k_b, wp.int32), z(nbr * self.k_b, float)
         self.bcount = z(nbr if self.implicit_walls else 1, wp.int32)
         #: int32 (n_boundary,) the wet wall rows of the last assembly, the first n_wet of them (implicit walls)
@@ -160,11 +151,6 @@ class ViscousSolver:
         # rounded up to 512 rows (the kernel bounds t < n_wet itself), so that the recorded launches of a few
         # row counts serve a whole run (solve/threads.py)
         nb = max(m.n_boundary, 1)
-        if self.lanes > 1:  # CUDA: over every boundary row (bounded by n_wet on the device), lanes threads each
-            wp.launch(KL.wall_mirror_apply_lanes, dim=nb * self.lanes, block_dim=self.lanes, device=m.device,
-                      inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, u,
-                              sb, self.lanes])
-            return
         self.rows.launch(K.wall_mirror_apply, nb if n_wet is None else min(nb, -(-n_wet // 512) * 512),
                          inputs=[self.wet_rows, self.n_wet, self.bcols, self.bvals, self.bcount, self.k_b, self.ss_b,
                                  u],
@@ -178,13 +164,6 @@ class ViscousSolver:
         if self.operator == "assembled":
             if self.implicit_walls:
                 self.mirror_apply(u, self.sb)
-            if self.lanes > 1:
-                wp.launch(KL.apply_assembled_lanes, dim=self.n_rows * self.lanes, block_dim=self.lanes,
-                          device=m.device,
-                          inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount,
-                                  self.k_wall, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w, y, acc,
-                                  self.lanes])
-                return
             self.rows.launch(K.apply_assembled, self.n_rows,
                              inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals,
                                      self.wcount, self.k_wall, self.ss, self.sb, self.wall_diag, m.mass, m.kind,
@@ -300,7 +279,7 @@ class ViscousSolver:
             wp.launch(K.bicg_xr_fused, dim=self.n_rows, device=dev,
                       inputs=[self.acc_t, self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind,
                               self.active], outputs=[u, self.r, self.acc])
-            wp.launch(K.bicg_check_fused, dim=1, device=dev,
+            wp.launch(K.bicg_check_fused, dim=K.N_SLOTS, device=dev,
                       inputs=[self.acc, self.acc_t, self.sc, self.bb, self.tol, self.max_iter, stag],
                       outputs=[self.iters, self.cond, self.rel, self.best])
 

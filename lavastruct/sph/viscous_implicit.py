@@ -330,9 +330,10 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
     ui = u[i]
     s = ui * (1.0 + wall_diag[i]) + ell_row_sum(vals, cols, u, ui, i * ell_row_stride(k_max, ss), ss, count[i])
     if k_wall > 0:
-        wb = i * ell_row_stride(k_wall, ss)
-        for n in range(wcount[i]):
-            s += wvals[wb + n * ss] * sb[wcols[wb + n * ss]]
+        # + sum_e c_e s_b(e) in ell_row_sum's four partial sums (as - sum_e c_e (0 - s_b), negation exact): a
+        # row by a wall holds tens of wall entries, and one at a time they were the longest chain of dependent
+        # loads of a GPU thread (column, then s_b)
+        s -= ell_row_sum(wvals, wcols, sb, wp.vec3(0.0, 0.0, 0.0), i * ell_row_stride(k_wall, ss), ss, wcount[i])
     yi = mass[i] * s
     y[i] = yi
     accumulate_apply(acc, i, w[i], yi)
@@ -795,9 +796,14 @@ def bicg_check_fused(acc: wp.array2d(dtype=wp.vec3d), acc_t: wp.array2d(dtype=wp
                      sc: wp.array(dtype=wp.vec3d), bb: wp.array(dtype=wp.vec3d), tol: float, max_iter: int,
                      stagnation: int, iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32),
                      rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
-    """bicg_check, after zeroing the slots the fused kernels read and left in place."""
-    slot_zero(acc, Q_PAP)
-    slot_zero(acc, Q_YY)
-    slot_zero(acc_t, Q_PAP)
-    slot_zero(acc_t, Q_YY)
-    bicg_finish(acc, sc, bb, tol, max_iter, stagnation, iters, cond, rel, best)
+    """bicg_check, thread 0, after the slots the fused kernels read and left in place are zeroed, slot k by thread
+    k of N_SLOTS (no thread reads them: bicg_finish reads the rhat.r and r.r rows; one thread storing all 256
+    zeroes took about as long as a vector kernel on an H100)."""
+    k = wp.tid()
+    z = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    acc[Q_PAP, k] = z
+    acc[Q_YY, k] = z
+    acc_t[Q_PAP, k] = z
+    acc_t[Q_YY, k] = z
+    if k == 0:
+        bicg_finish(acc, sc, bb, tol, max_iter, stagnation, iters, cond, rel, best)

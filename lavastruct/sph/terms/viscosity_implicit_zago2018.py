@@ -9,8 +9,7 @@ CG, or BiCGSTAB when the mirrored wall velocities are functions of the unknowns 
 Implemented by lavastruct/solve/linear.py:ViscousSolver over the kernels of
 lavastruct/sph/viscous_implicit.py: assemble_viscous (rows, wall terms, Jacobi preconditioner),
 apply_assembled or apply_matrix_free (the product), cg_* / bicg_* (the iterations), cg_record, and
-wall_mirror_assemble / wall_mirror_apply for implicit walls (the products with several threads a row on CUDA,
-solver.linear.row_lanes: lavastruct/sph/row_lanes.py apply_assembled_lanes, wall_mirror_apply_lanes); the initial guesses extrapolated in time
+wall_mirror_assemble / wall_mirror_apply for implicit walls; the initial guesses extrapolated in time
 (solver.linear.extrapolate) by lavastruct/solve/initial_guess.py: guess_extrapolate_time (predictor),
 guess_extrapolate_half (corrector); the two-level preconditioner (solver.linear.preconditioner = "two_level",
 lavastruct/solve/coarse.py) by lavastruct/sph/two_level.py: coarse_restrict / coarse_product / coarse_prolong
@@ -24,14 +23,13 @@ from ...effects import Effect, FieldSpec, implicit_walls
 
 def _implicit_kernels(scene) -> tuple[str, ...]:
     lin = scene.solver.linear
-    # apply_assembled*: with several threads a row on CUDA (solver.linear.row_lanes) apply_assembled_lanes
-    out = ("assemble_viscous", "apply_assembled*" if lin.operator == "assembled" else "apply_matrix_free")
+    out = ("assemble_viscous", "apply_assembled" if lin.operator == "assembled" else "apply_matrix_free")
     if lin.warm_start and lin.extrapolate:
         out += ("guess_extrapolate_time", "guess_extrapolate_half")
     if lin.preconditioner == "two_level":
         out += ("coarse_*",)
     if implicit_walls(scene):
-        return out + ("wall_mirror_assemble", "wall_mirror_apply*", "bicg_*", "cg_record")
+        return out + ("wall_mirror_assemble", "wall_mirror_apply", "bicg_*", "cg_record")
     return out + ("cg_*",)
 
 
