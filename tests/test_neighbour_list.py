@@ -91,9 +91,9 @@ def test_cuda_layout_of_the_rows():
     """What CUDA runs differently, forced on the CPU: the CUDA layout (slot stride N: entry e of row i at
     i + e N, so neighbouring threads read neighbouring words) of the neighbour list and of the viscous
     operator's ELL rows (fluid rows, their wall entries, the implicit wall mirror's rows, numbered by an atomic
-    count instead of the CPU's prefix sum), and BiCGSTAB with
-    its scalar steps folded into the vector kernels (bicg_*_fused). The run must be bit-identical to the query
-    path in the CPU's row-contiguous layout with the one-thread scalar kernels."""
+    count instead of the CPU's prefix sum), BiCGSTAB with its scalar steps folded into the vector kernels
+    (bicg_*_fused), and the products' reductions summed over blocks (apply_assembled_blocks). The run must be
+    bit-identical to the query path in the CPU's row-contiguous layout with the one-thread scalar kernels."""
     sim = _sim("dam_break_viscous", ["solver.dp=0.04"], "on")
     solver = sim.solvers[sim.scheme]
     nb, lin = solver.nb, solver.linear
@@ -106,6 +106,7 @@ def test_cuda_layout_of_the_rows():
     assert lin.compact_wet
     lin.compact_wet = False  # CUDA numbers the wet wall rows with an atomic count, the CPU by a prefix sum
     lin.fused = True
+    lin.blocks = True  # the products' reductions summed over blocks (a CPU block is one thread: the same sums)
     sim.advance(STEPS)
     assert np.all(nb.count.numpy()[: sim.model.n_fluid] > 0)
     ref = _sim("dam_break_viscous", ["solver.dp=0.04"], "off")

@@ -48,13 +48,13 @@ def _advance(sim, steps, chunk=10):
 
 def _force_cuda_layout(sim):
     """What CUDA runs differently, on the CPU (as tests/test_neighbour_list.py test_cuda_layout_of_the_rows): the
-    ELL slot stride N, the wet wall rows numbered by an atomic count, the fused BiCGSTAB, and the coarse product
-    in chunks of 32 columns a thread (atomic adds of the chunks)."""
+    ELL slot stride N, the wet wall rows numbered by an atomic count, the fused BiCGSTAB, the products' sums over
+    blocks, and the coarse product in chunks of 32 columns a thread (atomic adds of the chunks)."""
     solver = sim.solvers["semi_implicit"]
     nb, lin = solver.nb, solver.linear
     nb.row_stride, nb.slot_stride = 1, sim.model.n
     lin.ss, lin.ss_b = sim.model.n, sim.model.n_boundary
-    lin.compact_wet, lin.fused = False, True
+    lin.compact_wet, lin.fused, lin.blocks = False, True, True
     cz = lin.coarse
     cz.chunk = 32
     cz.parts = -(-cz.nc_max // cz.chunk)

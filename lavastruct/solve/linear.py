@@ -16,6 +16,7 @@ import warp as wp
 from ..effects import implicit_walls
 from ..sph import two_level as K2
 from ..sph import viscous_implicit as K
+from ..sph.rows import row_blocks
 from .threads import Private, RowLauncher, host_count
 
 EPS32 = float(np.finfo(np.float32).eps)
@@ -55,6 +56,10 @@ class ViscousSolver:
         self.model = model
         #: launches of the row kernels (solve/threads.py): split over CPU threads, one launch on CUDA
         self.rows = rows if rows is not None else RowLauncher(dev)
+        self.cuda = wp.get_device(dev).is_cuda
+        #: the products' reductions summed over thread blocks before their atomic adds (sph/viscous_implicit.py
+        #: apply_assembled_blocks; CUDA), else one add a row (the CPU, whose launches run in parts)
+        self.blocks = self.cuda
         #: the rows the unknown-only kernels are launched over: the fluid rows [0, n_fluid) (the model's
         #: layout, fluid first), so the Krylov loop's cost follows the fluid, not the boundary; the boundary
         #: rows of the Krylov vectors are never written and stay zero from allocation
@@ -164,11 +169,13 @@ class ViscousSolver:
         if self.operator == "assembled":
             if self.implicit_walls:
                 self.mirror_apply(u, self.sb)
-            self.rows.launch(K.apply_assembled, self.n_rows,
-                             inputs=[self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals,
-                                     self.wcount, self.k_wall, self.ss, self.sb, self.wall_diag, m.mass, m.kind,
-                                     self.active, u, w],
-                             outputs=[y, acc])
+            args = [self.cols, self.vals, self.count, self.k_max, self.wcols, self.wvals, self.wcount, self.k_wall,
+                    self.ss, self.sb, self.wall_diag, m.mass, m.kind, self.active, u, w]
+            if self.blocks:  # CUDA: the reductions summed over blocks first (one launch, whole blocks)
+                wp.launch(K.apply_assembled_blocks, dim=row_blocks(self.n_rows, True), device=m.device,
+                          inputs=args, outputs=[y, acc, self.n_rows])
+            else:
+                self.rows.launch(K.apply_assembled, self.n_rows, inputs=args, outputs=[y, acc])
         else:
             wp.launch(K.apply_matrix_free, dim=m.n, device=m.device,
                       inputs=[nb, m.params, x, rho, m.mass, m.kind, self.active, mu, dt, theta,
@@ -276,9 +283,9 @@ class ViscousSolver:
                           outputs=[self.s_, self.shat, cz.yc, cz.rc])
                 cz.finish(self.shat, theta)
             self._apply(nb, x, rho, mu, dt, theta, self.shat, self.s_, self.t_, self.acc_t)
-            wp.launch(K.bicg_xr_fused, dim=self.n_rows, device=dev,
+            wp.launch(K.bicg_xr_fused, dim=row_blocks(self.n_rows, self.cuda), device=dev,
                       inputs=[self.acc_t, self.sc, self.phat, self.shat, self.s_, self.t_, self.rhat, m.kind,
-                              self.active], outputs=[u, self.r, self.acc])
+                              self.active], outputs=[u, self.r, self.acc, self.n_rows])
             wp.launch(K.bicg_check_fused, dim=K.N_SLOTS, device=dev,
                       inputs=[self.acc, self.acc_t, self.sc, self.bb, self.tol, self.max_iter, stag],
                       outputs=[self.iters, self.cond, self.rel, self.best])

@@ -48,6 +48,12 @@ def part_dim(n: int, parts: int) -> int:
     return -(-n // SLOTS) * (SLOTS // parts)
 
 
+def row_blocks(n: int, cuda: bool) -> int:
+    """Threads of a launch over n rows of a kernel that sums over blocks (viscous_implicit.block_accumulate): n
+    rounded up to whole blocks of 256 on CUDA (Warp's default block size), n on the CPU (blocks of one thread)."""
+    return -(-n // 256) * 256 if cuda else n
+
+
 def make_rows(n: int, part: int, parts: int) -> Rows:
     r = Rows()
     r.n, r.part, r.parts = int(n), int(part), int(parts)

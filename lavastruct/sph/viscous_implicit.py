@@ -182,6 +182,29 @@ def accumulate_apply(acc: wp.array2d(dtype=wp.vec3d), i: int, w: wp.vec3, y: wp.
     wp.atomic_add(acc, Q_YY, i % 64, cw(y, y))
 
 
+#: the float64 zero vector of a thread without a term to add (block_accumulate)
+ZERO3D = wp.constant(wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0)))
+
+
+@wp.func
+def block_accumulate(acc: wp.array2d(dtype=wp.vec3d), qa: int, qb: int, i: int, a: wp.vec3d, b: wp.vec3d):
+    """acc[qa] += a and acc[qb] += b over the threads of a block first: the block's sums (wp.tile_sum), added by
+    its first thread to slot (i / block_dim) % 64. Every thread of the block must call it, so the launch covers
+    whole blocks (sph/rows.py row_blocks) and a thread past the last row passes i = -1 and zeros. On CUDA one
+    float64 atomic add a block of 256 rows instead of one a row: at 166k rows the adds onto 64 slots took about
+    110 us a reduction on an H200, more than the product itself (profile_step.py, benchmarks/RESULTS.md
+    2026-12-21). A CPU block is one thread (slot i % 64, as accumulate_apply), but a kernel with tiles must not
+    run in parts over CPU threads (solve/threads.py): the CPU's tile memory is one arena the parts would share;
+    the CPU launches these kernels whole (the fused BiCGSTAB, forced in tests) or not at all."""
+    ta = wp.tile_sum(wp.tile(a, preserve_type=True))
+    tb = wp.tile_sum(wp.tile(b, preserve_type=True))
+    bd = wp.block_dim()
+    if i >= 0 and i % bd == 0:
+        k = (i / bd) % 64
+        wp.atomic_add(acc, qa, k, ta[0])
+        wp.atomic_add(acc, qb, k, tb[0])
+
+
 @wp.struct
 class WallMirrorArgs:
     """What wall_mirror_assemble's pair term reads and writes besides the particle fields: the mirror row
@@ -327,6 +350,40 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
     if not is_unknown(i, kind, active):
         y[i] = wp.vec3(0.0, 0.0, 0.0)
         return
+    yi = assembled_row(cols, vals, count, k_max, wcols, wvals, wcount, k_wall, ss, sb, wall_diag, mass, u, i)
+    y[i] = yi
+    accumulate_apply(acc, i, w[i], yi)
+
+
+@wp.kernel
+def apply_assembled_blocks(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
+                           count: wp.array(dtype=wp.int32), k_max: int, wcols: wp.array(dtype=wp.int32),
+                           wvals: wp.array(dtype=float), wcount: wp.array(dtype=wp.int32), k_wall: int, ss: int,
+                           sb: wp.array(dtype=wp.vec3), wall_diag: wp.array(dtype=float),
+                           mass: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                           active: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec3), w: wp.array(dtype=wp.vec3),
+                           y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), n: int):
+    """apply_assembled over rows [0, n) with its reductions summed over blocks (block_accumulate; CUDA): launched
+    over row_blocks(n) threads."""
+    i = wp.tid()
+    if i >= n:
+        i = -1  # a thread of the last block past the last row
+    yi = wp.vec3(0.0, 0.0, 0.0)
+    wi = wp.vec3(0.0, 0.0, 0.0)
+    if i >= 0:
+        if is_unknown(i, kind, active):
+            yi = assembled_row(cols, vals, count, k_max, wcols, wvals, wcount, k_wall, ss, sb, wall_diag, mass, u, i)
+            wi = w[i]
+        y[i] = yi
+    block_accumulate(acc, Q_PAP, Q_YY, i, cw(wi, yi), cw(yi, yi))
+
+
+@wp.func
+def assembled_row(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float), count: wp.array(dtype=wp.int32),
+                  k_max: int, wcols: wp.array(dtype=wp.int32), wvals: wp.array(dtype=float),
+                  wcount: wp.array(dtype=wp.int32), k_wall: int, ss: int, sb: wp.array(dtype=wp.vec3),
+                  wall_diag: wp.array(dtype=float), mass: wp.array(dtype=float), u: wp.array(dtype=wp.vec3), i: int):
+    """(A u)_i of unknown row i from its stored rows (apply_assembled)."""
     ui = u[i]
     s = ui * (1.0 + wall_diag[i]) + ell_row_sum(vals, cols, u, ui, i * ell_row_stride(k_max, ss), ss, count[i])
     if k_wall > 0:
@@ -334,9 +391,7 @@ def apply_assembled(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=float),
         # row by a wall holds tens of wall entries, and one at a time they were the longest chain of dependent
         # loads of a GPU thread (column, then s_b)
         s -= ell_row_sum(wvals, wcols, sb, wp.vec3(0.0, 0.0, 0.0), i * ell_row_stride(k_wall, ss), ss, wcount[i])
-    yi = mass[i] * s
-    y[i] = yi
-    accumulate_apply(acc, i, w[i], yi)
+    return mass[i] * s
 
 
 @wp.struct
@@ -696,18 +751,14 @@ def bicg_omega(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d)):
 
 
 @wp.func
-def bicg_xr_row(i: int, al: wp.vec3, om: wp.vec3, phat: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3),
-                s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3), rhat: wp.array(dtype=wp.vec3),
-                kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3),
-                r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
-    """Row i of x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r."""
-    if not is_unknown(i, kind, active):
-        return
+def bicg_xr_update(i: int, al: wp.vec3, om: wp.vec3, phat: wp.array(dtype=wp.vec3), shat: wp.array(dtype=wp.vec3),
+                   s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3), x: wp.array(dtype=wp.vec3),
+                   r: wp.array(dtype=wp.vec3)):
+    """Unknown row i of x += alpha phat + omega shat; r = s - omega t; returns r_i."""
     x[i] = x[i] + wp.cw_mul(al, phat[i]) + wp.cw_mul(om, shat[i])
     ri = s_[i] - wp.cw_mul(om, t_[i])
     r[i] = ri
-    wp.atomic_add(acc, Q_RHR, i % 64, cw(rhat[i], ri))
-    wp.atomic_add(acc, Q_RR, i % 64, cw(ri, ri))
+    return ri
 
 
 @wp.kernel
@@ -717,8 +768,11 @@ def bicg_xr(sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3), shat: w
             r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), rows: Rows):
     """x += alpha phat + omega shat; r = s - omega t; accumulates rhat.r and r.r. A row launch (sph/rows.py)."""
     i = row_of(rows, wp.tid())
-    if i >= 0:
-        bicg_xr_row(i, v3(sc[2]), v3(sc[3]), phat, shat, s_, t_, rhat, kind, active, x, r, acc)
+    if i < 0 or not is_unknown(i, kind, active):
+        return
+    ri = bicg_xr_update(i, v3(sc[2]), v3(sc[3]), phat, shat, s_, t_, x, r)
+    wp.atomic_add(acc, Q_RHR, i % 64, cw(rhat[i], ri))
+    wp.atomic_add(acc, Q_RR, i % 64, cw(ri, ri))
 
 
 @wp.func
@@ -782,13 +836,23 @@ def bicg_s_fused(acc: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), 
 def bicg_xr_fused(acc_t: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d), phat: wp.array(dtype=wp.vec3),
                   shat: wp.array(dtype=wp.vec3), s_: wp.array(dtype=wp.vec3), t_: wp.array(dtype=wp.vec3),
                   rhat: wp.array(dtype=wp.vec3), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
-                  x: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d)):
-    """omega = (t . s) / (t . t) (bicg_omega's, from acc_t's slots; thread 0 keeps it in sc[3]); then bicg_xr."""
+                  x: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), n: int):
+    """omega = (t . s) / (t . t) (bicg_omega's, from acc_t's slots; thread 0 keeps it in sc[3]); then bicg_xr over
+    rows [0, n), its reductions summed over blocks (block_accumulate: launched over row_blocks(n) threads)."""
     i = wp.tid()
     om = ratio3(slot_read(acc_t, Q_PAP), slot_read(acc_t, Q_YY))
     if i == 0:
         sc[3] = om
-    bicg_xr_row(i, v3(sc[2]), v3(om), phat, shat, s_, t_, rhat, kind, active, x, r, acc)
+    if i >= n:
+        i = -1
+    a = ZERO3D
+    b = ZERO3D
+    if i >= 0:
+        if is_unknown(i, kind, active):
+            ri = bicg_xr_update(i, v3(sc[2]), v3(om), phat, shat, s_, t_, x, r)
+            a = cw(rhat[i], ri)
+            b = cw(ri, ri)
+    block_accumulate(acc, Q_RHR, Q_RR, i, a, b)
 
 
 @wp.kernel
