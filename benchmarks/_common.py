@@ -51,22 +51,25 @@ METRIC_DEFINITIONS = {
 
 def commit(root=None) -> str:
     """Short hash of HEAD of the source tree ``root`` (default this one), with "-dirty" when tracked files
-    differ; without git, the first line of root/COMMIT (written where a tree is exported with git archive);
+    differ; without git, or where the tree differs from its git's HEAD and root/COMMIT exists, the first line of
+    root/COMMIT (written where a tree is exported with git archive, and by the sender of a checkout to the GPU
+    machine, whose .git may be a stale copy: the 2026-12-21 calls were labelled with a HEAD four commits old);
     else "unknown"."""
     root = Path(root) if root is not None else ROOT
+    f = root / "COMMIT"
+    named = f.read_text().split("\n")[0].strip() if f.is_file() else ""
     try:
         h = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
                            text=True).stdout.strip()
         if h and (root / ".git").exists():
             dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
                                    capture_output=True, text=True).stdout.strip()
+            if dirty and named:
+                return named
             return h + ("-dirty" if dirty else "")
     except OSError:
         pass
-    f = root / "COMMIT"
-    if f.is_file():
-        return f.read_text().split("\n")[0].strip() or "unknown"
-    return "unknown"
+    return named or "unknown"
 
 
 def utc_now() -> str:

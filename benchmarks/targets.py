@@ -27,8 +27,8 @@ from pathlib import Path
 
 def _load(dirs) -> dict[str, dict]:
     docs = {}
-    for d in dirs:
-        for p in sorted(Path(d).glob("*.json")):
+    for d in dirs:  # a directory's JSON files, or a JSON file itself
+        for p in [Path(d)] if Path(d).is_file() else sorted(Path(d).glob("*.json")):
             try:
                 docs[p.name] = json.loads(p.read_text())
             except (OSError, ValueError) as e:
@@ -111,7 +111,7 @@ def check(docs: dict[str, dict]) -> list[dict]:
                         f"{best[1]['ms_per_step']:.1f} ms/step, dt {best[1].get('mean_dt_s', 0):.3g} s"))
     # 5. coupling share
     share = note = None
-    doc = docs.get("run_wall_impact_coupled.json")
+    doc = next((d for n, d in sorted(docs.items()) if n.startswith("run_wall_impact_coupled")), None)
     if doc:
         by = {r["variant"]: r for r in _rows(doc)}
         if "free" in by and "fixed" in by:
@@ -120,7 +120,7 @@ def check(docs: dict[str, dict]) -> list[dict]:
     out.append(_verdict("coupling's share of the wall_impact step (dp 0.005)", share, 0.20, "", note=note or ""))
     # 6. tank doubling
     dbl = None
-    doc = docs.get("boundary_cost_gpu.json")
+    doc = next((d for n, d in sorted(docs.items()) if n.startswith("boundary_cost_gpu")), None)
     if doc:
         runs = {r["length_factor"]: r for r in doc.get("runs", []) if r.get("skip_dry_boundary")}
         if 1 in runs and 2 in runs:

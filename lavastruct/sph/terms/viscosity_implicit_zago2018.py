@@ -10,8 +10,8 @@ Implemented by lavastruct/solve/linear.py:ViscousSolver over the kernels of lava
 assemble_viscous (rows, wall terms, Jacobi preconditioner), apply_assembled (apply_assembled_blocks on CUDA) or
 apply_matrix_free (the product), cg_* / bicg_* (the iterations), cg_record, and wall_mirror_assemble /
 wall_mirror_apply for implicit walls; the initial guesses extrapolated in time (solver.linear.extrapolate) by
-lavastruct/solve/initial_guess.py: guess_extrapolate_time (predictor), guess_extrapolate_half (corrector); the two-
-level preconditioner (solver.linear.preconditioner = "two_level", lavastruct/solve/coarse.py) by
+lavastruct/solve/initial_guess.py: guess_extrapolate_time (predictor), guess_extrapolate_half (corrector); the
+two-level preconditioner (solver.linear.preconditioner = "two_level", lavastruct/solve/coarse.py) by
 lavastruct/sph/two_level.py: coarse_restrict / coarse_product / coarse_prolong in the iterations,
 coarse_mirror_index / coarse_assemble at its refreshes.
 """
