@@ -57,8 +57,9 @@ class ViscousSolver:
         #: launches of the row kernels (solve/threads.py): split over CPU threads, one launch on CUDA
         self.rows = rows if rows is not None else RowLauncher(dev)
         self.cuda = wp.get_device(dev).is_cuda
-        #: the products' reductions summed over thread blocks before their atomic adds (sph/viscous_implicit.py
-        #: apply_assembled_blocks; CUDA), else one add a row (the CPU, whose launches run in parts)
+        #: the Krylov reductions of the products and of CG's x, r update summed over thread blocks before their
+        #: atomic adds (sph/viscous_implicit.py apply_assembled_blocks, cg_update_xr_blocks; CUDA), else one add a
+        #: row (the CPU, whose launches run in parts)
         self.blocks = self.cuda
         #: the rows the unknown-only kernels are launched over: the fluid rows [0, n_fluid) (the model's
         #: layout, fluid first), so the Krylov loop's cost follows the fluid, not the boundary; the boundary
@@ -240,9 +241,12 @@ class ViscousSolver:
         def body():
             self._apply(nb, x, rho, mu, dt, theta, self.p, self.p, self.ap)
             wp.launch(K.cg_alpha, dim=1, device=dev, inputs=[self.acc, self.rz], outputs=[self.alpha])
-            wp.launch(K.cg_update_xr, dim=self.n_rows, device=dev,
-                      inputs=[self.alpha, self.p, self.ap, self.dinv, m.kind, self.active],
-                      outputs=[u, self.r, self.z, self.acc])
+            xr_args = [self.alpha, self.p, self.ap, self.dinv, m.kind, self.active, u, self.r, self.z, self.acc]
+            if self.blocks:  # CUDA: the reductions summed over blocks first (sph/viscous_implicit.py)
+                wp.launch(K.cg_update_xr_blocks, dim=row_blocks(self.n_rows, True), device=dev,
+                          inputs=xr_args + [self.n_rows])
+            else:
+                wp.launch(K.cg_update_xr, dim=self.n_rows, device=dev, inputs=xr_args)
             if cz is not None:
                 cz.apply(self.r, self.z, theta, rz=self.acc)
             wp.launch(K.cg_beta, dim=1, device=dev,

@@ -459,6 +459,20 @@ def cg_init(b: wp.array(dtype=wp.vec3), wall_rhs: wp.array(dtype=wp.vec3), mass:
     wp.atomic_add(acc, Q_BB, s, cw(bi, bi))
 
 
+@wp.func
+def cg_xr_row(i: int, alpha: wp.array(dtype=wp.vec3d), p: wp.array(dtype=wp.vec3), ap: wp.array(dtype=wp.vec3),
+              dinv: wp.array(dtype=float), x: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3),
+              z: wp.array(dtype=wp.vec3)):
+    """Unknown row i of x += alpha p, r -= alpha A p, z = D^-1 r (per component); returns r_i (z_i = dinv_i r_i)."""
+    al = alpha[0]
+    a = wp.vec3(float(al[0]), float(al[1]), float(al[2]))
+    x[i] = x[i] + wp.cw_mul(a, p[i])
+    ri = r[i] - wp.cw_mul(a, ap[i])
+    r[i] = ri
+    z[i] = dinv[i] * ri
+    return ri
+
+
 @wp.kernel
 def cg_update_xr(alpha: wp.array(dtype=wp.vec3d), p: wp.array(dtype=wp.vec3), ap: wp.array(dtype=wp.vec3),
                  dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32), active: wp.array(dtype=wp.int32),
@@ -468,17 +482,30 @@ def cg_update_xr(alpha: wp.array(dtype=wp.vec3d), p: wp.array(dtype=wp.vec3), ap
     i = wp.tid()
     if not is_unknown(i, kind, active):
         return
-    al = alpha[0]
-    a = wp.vec3(float(al[0]), float(al[1]), float(al[2]))
-    pi = p[i]
-    x[i] = x[i] + wp.cw_mul(a, pi)
-    ri = r[i] - wp.cw_mul(a, ap[i])
-    zi = dinv[i] * ri
-    r[i] = ri
-    z[i] = zi
+    ri = cg_xr_row(i, alpha, p, ap, dinv, x, r, z)
     s = i % 64
-    wp.atomic_add(acc, Q_RZ, s, cw(ri, zi))
+    wp.atomic_add(acc, Q_RZ, s, cw(ri, dinv[i] * ri))
     wp.atomic_add(acc, Q_RR, s, cw(ri, ri))
+
+
+@wp.kernel
+def cg_update_xr_blocks(alpha: wp.array(dtype=wp.vec3d), p: wp.array(dtype=wp.vec3), ap: wp.array(dtype=wp.vec3),
+                        dinv: wp.array(dtype=float), kind: wp.array(dtype=wp.int32),
+                        active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3), r: wp.array(dtype=wp.vec3),
+                        z: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), n: int):
+    """cg_update_xr over rows [0, n) with its reductions summed over blocks (block_accumulate; CUDA): launched
+    over row_blocks(n) threads."""
+    i = wp.tid()
+    if i >= n:
+        i = -1
+    a = ZERO3D
+    b = ZERO3D
+    if i >= 0:
+        if is_unknown(i, kind, active):
+            ri = cg_xr_row(i, alpha, p, ap, dinv, x, r, z)
+            a = cw(ri, dinv[i] * ri)
+            b = cw(ri, ri)
+    block_accumulate(acc, Q_RZ, Q_RR, i, a, b)
 
 
 @wp.kernel
