@@ -365,3 +365,21 @@ def test_boundary_rows_have_no_aggregate():
     kind, active = sim.model.kind.numpy(), sim.state.active.numpy()
     unknown = (kind == FLUID) & (active != 0)
     assert np.all(agg[~unknown] == -1) and np.all(agg[unknown] >= 0)
+
+
+@pytest.mark.parametrize("cell", [0.013, 0.05, 0.4, 10.0])
+def test_occupied_cells_number_the_cells_as_unique_rows(cell):
+    """solve/coarse.py occupied_cells (one int64 key a cell) numbers the cells of the aggregates exactly as
+    np.unique over the rows of cell indices, which the refresh used before: the same count and, point by point,
+    the same cell number (so the same aggregates, bit for bit), from one cell (a single point) to thousands."""
+    from lavastruct.build.particles import cell_indices
+    from lavastruct.solve.coarse import occupied_cells
+
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 5000):
+        x = (rng.random((n, 3)) * np.array([1.2, 0.6, 0.3])).astype(np.float32)
+        x0 = x - x.min(axis=0)
+        uniq, inv = np.unique(cell_indices(x0, cell), axis=0, return_inverse=True)
+        nc, got = occupied_cells(x0, cell)
+        assert nc == uniq.shape[0]
+        assert np.array_equal(got, inv.reshape(-1))

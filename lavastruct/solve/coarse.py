@@ -88,6 +88,18 @@ def auto_coarse_max(n_fluid: int, cuda: bool) -> int:
 AUTO_LAG = {"cuda": 400, "cpu": 0}
 
 
+def occupied_cells(x0: np.ndarray, cell: float) -> tuple[int, np.ndarray]:
+    """The number of cells of width ``cell`` [m] that hold points x0 (M, 3) [m] (all >= 0) and each point's cell
+    (int64 (M,)), numbered in the cells' lexicographic order: np.unique(cell_indices(x0, cell), axis=0,
+    return_inverse=True), from one int64 key a cell (mixed radix over the three indices, which orders keys as the
+    rows), 1-D unique being far cheaper than unique rows: at 2.75M particles the refresh's host part took 8 s."""
+    c = cell_indices(x0, cell)
+    m = c.max(axis=0) + 1
+    key = (c[:, 0] * m[1] + c[:, 1]) * m[2] + c[:, 2]
+    uniq, inv = np.unique(key, return_inverse=True)
+    return int(uniq.shape[0]), inv.reshape(-1)
+
+
 def invert_coarse(ac: np.ndarray, mc: np.ndarray, theta_last: float, symmetric: bool):
     """The transposed inverses of A_c(theta) = M_c + (theta / theta_last)(A_c - M_c) for theta = 1/2 and 1
     (float64; ``ac`` the coarse operator assembled at theta_last, ``mc`` the coarse mass, diagonal). Returns
@@ -265,11 +277,10 @@ class TwoLevel:
         cell = self.cell
         x0 = x[idx] - x[idx].min(axis=0)  # cells counted from the fluid's corner (build/particles.py cell_indices)
         for _ in range(64):
-            uniq, inv = np.unique(cell_indices(x0, cell), axis=0, return_inverse=True)
-            if uniq.shape[0] <= self.nc_max:
+            nc, inv = occupied_cells(x0, cell)
+            if nc <= self.nc_max:
                 break
-            cell *= 1.05 * (uniq.shape[0] / self.nc_max) ** (1.0 / 3.0)
-        nc = int(uniq.shape[0])
+            cell *= 1.05 * (nc / self.nc_max) ** (1.0 / 3.0)
         if nc > self.nc_max:
             log.warning("two-level preconditioner: %d aggregates after growing the cells, more than %d; kept the "
                         "previous coarse operator", nc, self.nc_max)
