@@ -205,6 +205,15 @@ def block_accumulate(acc: wp.array2d(dtype=wp.vec3d), qa: int, qb: int, i: int, 
         wp.atomic_add(acc, qb, k, tb[0])
 
 
+@wp.func
+def block_row(t: int, n: int):
+    """The row of thread t of a launch over row_blocks(n) threads: t, or -1 for a thread of the last block past the
+    last row (it still takes part in the block's sums: block_accumulate)."""
+    if t >= n:
+        return -1
+    return t
+
+
 @wp.struct
 class WallMirrorArgs:
     """What wall_mirror_assemble's pair term reads and writes besides the particle fields: the mirror row
@@ -365,9 +374,7 @@ def apply_assembled_blocks(cols: wp.array(dtype=wp.int32), vals: wp.array(dtype=
                            y: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), n: int):
     """apply_assembled over rows [0, n) with its reductions summed over blocks (block_accumulate; CUDA): launched
     over row_blocks(n) threads."""
-    i = wp.tid()
-    if i >= n:
-        i = -1  # a thread of the last block past the last row
+    i = block_row(wp.tid(), n)
     yi = wp.vec3(0.0, 0.0, 0.0)
     wi = wp.vec3(0.0, 0.0, 0.0)
     if i >= 0:
@@ -495,9 +502,7 @@ def cg_update_xr_blocks(alpha: wp.array(dtype=wp.vec3d), p: wp.array(dtype=wp.ve
                         z: wp.array(dtype=wp.vec3), acc: wp.array2d(dtype=wp.vec3d), n: int):
     """cg_update_xr over rows [0, n) with its reductions summed over blocks (block_accumulate; CUDA): launched
     over row_blocks(n) threads."""
-    i = wp.tid()
-    if i >= n:
-        i = -1
+    i = block_row(wp.tid(), n)
     a = ZERO3D
     b = ZERO3D
     if i >= 0:
@@ -870,8 +875,7 @@ def bicg_xr_fused(acc_t: wp.array2d(dtype=wp.vec3d), sc: wp.array(dtype=wp.vec3d
     om = ratio3(slot_read(acc_t, Q_PAP), slot_read(acc_t, Q_YY))
     if i == 0:
         sc[3] = om
-    if i >= n:
-        i = -1
+    i = block_row(i, n)
     a = ZERO3D
     b = ZERO3D
     if i >= 0:
