@@ -1,8 +1,8 @@
 """Issue 12's targets read off the JSON a GPU session wrote (``bash benchmarks/gpu_session.sh``): each target
 met, missed (by how much) or without data, and a markdown table of every timing file, for benchmarks/RESULTS.md.
 
-    python benchmarks/targets.py DIR [DIR ...]      # the folders the device call's $OUT came back in
-    python benchmarks/targets.py DIR --out targets.json
+    python benchmarks/targets.py FILES_AT/results.tar   # what gpu_session.sh packed (folders and JSON files too)
+    python benchmarks/targets.py DIR [DIR ...] --out targets.json
 
 Targets (issue 12; one H100 or H200, float32, default tolerance):
 
@@ -22,12 +22,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import tarfile
 from pathlib import Path
 
 
 def _load(dirs) -> dict[str, dict]:
     docs = {}
-    for d in dirs:  # a directory's JSON files, or a JSON file itself
+    for d in dirs:  # a tar of JSON files (gpu_session.sh results.tar), a directory's JSON files, or a JSON file
+        if str(d).endswith(".tar"):
+            with tarfile.open(d) as tar:
+                for m in sorted(tar.getmembers(), key=lambda m: m.name):
+                    if m.isfile() and m.name.endswith(".json"):
+                        try:
+                            docs[Path(m.name).name] = json.loads(tar.extractfile(m).read())
+                        except ValueError as e:
+                            print(f"skipped {d}:{m.name}: {e}")
+            continue
         for p in [Path(d)] if Path(d).is_file() else sorted(Path(d).glob("*.json")):
             try:
                 docs[p.name] = json.loads(p.read_text())
@@ -150,7 +160,7 @@ def table(docs: dict[str, dict]) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("dirs", nargs="+", help="folders holding a GPU session's JSON")
+    ap.add_argument("dirs", nargs="+", help="a GPU session's results.tar, folders or JSON files")
     ap.add_argument("--out", default=None, help="write the verdicts as JSON here")
     a = ap.parse_args(argv)
     docs = _load(a.dirs)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import tarfile
 from pathlib import Path
 
 import pytest
@@ -66,3 +67,8 @@ def test_verdicts_from_synthetic_session_files(tmp_path):
     assert share["status"] == "missed" and share["value"] == pytest.approx(0.3)
     assert v["tank made twice as long"]["status"] == "no data"
     assert "run_crucible_cap_precond_dp0.008.json | two_level" in t.table(t._load([tmp_path]))
+    # gpu_session.sh packs its results into one tar (a device call returns at most 8 files): the same verdicts
+    with tarfile.open(tmp_path / "results.tar", "w") as tar:
+        for name in files:
+            tar.add(tmp_path / name, arcname=f"./{name}")
+    assert t.check(t._load([tmp_path / "results.tar"])) == t.check(t._load([tmp_path]))
