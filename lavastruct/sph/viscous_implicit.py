@@ -892,13 +892,12 @@ def bicg_check_fused(acc: wp.array2d(dtype=wp.vec3d), acc_t: wp.array2d(dtype=wp
                      stagnation: int, iters: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32),
                      rel: wp.array(dtype=wp.float64), best: wp.array(dtype=wp.float64)):
     """bicg_check, thread 0, after the slots the fused kernels read and left in place are zeroed, slot k by thread
-    k of N_SLOTS (no thread reads them: bicg_finish reads the rhat.r and r.r rows; one thread storing all 256
-    zeroes took about as long as a vector kernel on an H100)."""
+    k of N_SLOTS (no thread reads them: bicg_finish reads the rhat.r and r.r rows). With one thread doing all of
+    it the kernel took 21 us a launch on an H100, about a vector kernel's time (profile_step.py, 2026-12-21)."""
     k = wp.tid()
-    z = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    acc[Q_PAP, k] = z
-    acc[Q_YY, k] = z
-    acc_t[Q_PAP, k] = z
-    acc_t[Q_YY, k] = z
+    acc[Q_PAP, k] = ZERO3D
+    acc[Q_YY, k] = ZERO3D
+    acc_t[Q_PAP, k] = ZERO3D
+    acc_t[Q_YY, k] = ZERO3D
     if k == 0:
         bicg_finish(acc, sc, bb, tol, max_iter, stagnation, iters, cond, rel, best)
