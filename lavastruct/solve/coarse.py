@@ -92,7 +92,8 @@ def occupied_cells(x0: np.ndarray, cell: float) -> tuple[int, np.ndarray]:
     """The number of cells of width ``cell`` [m] that hold points x0 (M, 3) [m] (all >= 0) and each point's cell
     (int64 (M,)), numbered in the cells' lexicographic order: np.unique(cell_indices(x0, cell), axis=0,
     return_inverse=True), from one int64 key a cell (mixed radix over the three indices, which orders keys as the
-    rows), 1-D unique being far cheaper than unique rows (at 2.75M particles a refresh took 8 s, mostly those)."""
+    rows), 1-D unique being far cheaper than unique rows: 0.47 s against 8.5 s a call at 1.4M points on a 2-core
+    CPU (a refresh at 2.75M particles, 1.4M of them fluid, took 8 s on the GPU machine's host)."""
     c = cell_indices(x0, cell)
     m = c.max(axis=0) + 1
     key = (c[:, 0] * m[1] + c[:, 1]) * m[2] + c[:, 2]
