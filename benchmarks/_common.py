@@ -51,10 +51,11 @@ METRIC_DEFINITIONS = {
 
 def commit(root=None) -> str:
     """Short hash of HEAD of the source tree ``root`` (default this one), with "-dirty" when tracked files
-    differ; without git, or where the tree differs from its git's HEAD and root/COMMIT exists, the first line of
-    root/COMMIT (written where a tree is exported with git archive, and by the sender of a checkout to the GPU
-    machine, whose .git may be a stale copy: the 2026-12-21 calls were labelled with a HEAD four commits old);
-    else "unknown"."""
+    differ; else the first line of root/COMMIT, written where a tree is exported with git archive and by the
+    sender of a checkout to the GPU machine, whose .git may be a stale copy (the 2026-12-21 calls were labelled
+    with a HEAD four commits old): COMMIT wins where it names a commit that this git does not hold (the checkout
+    is newer than its .git); a COMMIT left behind in a checkout whose git holds that commit is ignored; else
+    "unknown"."""
     root = Path(root) if root is not None else ROOT
     f = root / "COMMIT"
     named = f.read_text().split("\n")[0].strip() if f.is_file() else ""
@@ -62,10 +63,12 @@ def commit(root=None) -> str:
         h = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
                            text=True).stdout.strip()
         if h and (root / ".git").exists():
+            known = subprocess.run(["git", "cat-file", "-e", f"{named}^{{commit}}"], cwd=root,
+                                   capture_output=True).returncode == 0 if named else True
+            if not known:
+                return named
             dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
                                    capture_output=True, text=True).stdout.strip()
-            if dirty and named:
-                return named
             return h + ("-dirty" if dirty else "")
     except OSError:
         pass

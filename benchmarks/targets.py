@@ -105,12 +105,15 @@ def check(docs: dict[str, dict]) -> list[dict]:
     out.append(_verdict("explicit MIPPS at about 1M particles", max((r["mipps"] for r in big), default=None),
                         150.0, "MIPPS", better="higher",
                         note=", ".join(f"{r['particles']:,}: {r['mipps']:.1f} ({r['variant']})" for r in scale)))
+    # the target's range starts at about 100k (dp 0.008): without that file there is no verdict (the 2026-12-21
+    # call lost it, and 484k -> 1.13M alone had read as the target)
     lin = None
-    if len(scale) >= 2:
+    if len(scale) >= 2 and scale[0]["particles"] <= 2e5:
         per = [r["ms_per_step"] / r["particles"] for r in scale]
         lin = max(p / per[0] for p in per[1:])
     out.append(_verdict("explicit ms/step per particle against the smallest (within 15% of linear)", lin, 1.15, "x",
-                        note=", ".join(f"{r['particles']:,}: {r['ms_per_step']:.2f} ms" for r in scale)))
+                        note=", ".join(f"{r['particles']:,}: {r['ms_per_step']:.2f} ms" for r in scale)
+                        + ("" if lin is not None or not scale else " (no run near 100k particles)")))
     # 4. about 2.8M particles semi-implicit
     si = [(n, r) for n, d in docs.items() if n.startswith("run_crucible_scale_si_dp") for r in _rows(d)]
     si = [c for c in si if c[1]["particles"] >= 2.4e6]

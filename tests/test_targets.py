@@ -72,3 +72,7 @@ def test_verdicts_from_synthetic_session_files(tmp_path):
         for name in files:
             tar.add(tmp_path / name, arcname=f"./{name}")
     assert t.check(t._load([tmp_path / "results.tar"])) == t.check(t._load([tmp_path]))
+    # without the run near 100k particles the scaling target has no verdict (not one from 1.13M alone)
+    (tmp_path / "run_crucible_scale_dp0.008.json").unlink()
+    v = {r["target"].split(":")[0].split(" (")[0]: r for r in t.check(t._load([tmp_path]))}
+    assert v["explicit ms/step per particle against the smallest"]["status"] == "no data"

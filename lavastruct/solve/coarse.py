@@ -287,7 +287,7 @@ class TwoLevel:
                         "previous coarse operator", nc, self.nc_max)
             return
         agg = np.full(m.n, -1, np.int32)
-        agg[idx] = inv.reshape(-1).astype(np.int32)
+        agg[idx] = inv.astype(np.int32)
         # the rows of the latest assembly, summed by the new aggregates (into agg_next: the live agg changes only
         # with the inverses that match it)
         self.agg_next.assign(agg)
